@@ -1,0 +1,73 @@
+"""The rope states of the paper's benchmark (Section V, Fig. 8): geometry and the test grid."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+ROPE_LENGTH_M = 0.40
+ROPE_SEGMENTS = 20
+
+
+@dataclass(frozen=True)
+class RopeState:
+    """An L-shaped rope on the table: root at P0 heading theta0, a straight first side of
+    length L0, a left turn by (180 deg - theta_c) at the corner, then straight to the end."""
+
+    p0_x_m: float
+    p0_y_m: float
+    theta0_deg: float
+    l0_m: float
+    theta_c_deg: float
+
+    def nodes(self, length_m: float = ROPE_LENGTH_M, segments: int = ROPE_SEGMENTS) -> np.ndarray:
+        """The segment end points, (segments + 1, 2), ordered from the root."""
+        arc = np.linspace(0.0, length_m, segments + 1)
+        heading = np.radians(self.theta0_deg)
+        second_heading = heading + np.radians(180.0 - self.theta_c_deg)
+        first = np.minimum(arc, self.l0_m)
+        second = np.maximum(arc - self.l0_m, 0.0)
+        return (
+            np.array([self.p0_x_m, self.p0_y_m])
+            + first[:, None] * [np.cos(heading), np.sin(heading)]
+            + second[:, None] * [np.cos(second_heading), np.sin(second_heading)]
+        )
+
+
+TRAINING_STATE = RopeState(p0_x_m=0.0, p0_y_m=0.0, theta0_deg=0.0, l0_m=0.20, theta_c_deg=90.0)
+
+
+@dataclass(frozen=True)
+class StateGrid:
+    """A Cartesian grid of rope states; trial_id enumerates it with x slowest, theta_c fastest."""
+
+    p0_x_m: tuple[float, ...] = (-0.20, -0.10, 0.0, 0.10, 0.20)
+    p0_y_m: tuple[float, ...] = (-0.20, -0.10, 0.0, 0.10, 0.20)
+    theta0_deg: tuple[float, ...] = (-45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0)
+    l0_m: tuple[float, ...] = (0.10, 0.14, 0.18, 0.22, 0.26, 0.30)
+    theta_c_deg: tuple[float, ...] = (45.0, 60.0, 75.0, 90.0, 105.0, 120.0, 135.0)
+
+    def __len__(self) -> int:
+        return int(np.prod([len(axis) for axis in self._axes()]))
+
+    def _axes(self):
+        return (self.p0_x_m, self.p0_y_m, self.theta0_deg, self.l0_m, self.theta_c_deg)
+
+    def state(self, trial_id: int) -> RopeState:
+        """The state with index `trial_id` in 0 .. len(self) - 1."""
+        if not 0 <= trial_id < len(self):
+            raise ValueError(f"Expected `trial_id` in [0, {len(self)}), got {trial_id}.")
+        values = []
+        for axis in reversed(self._axes()):
+            trial_id, index = divmod(trial_id, len(axis))
+            values.append(axis[index])
+        return RopeState(*reversed(values))
+
+    def states(self) -> list[RopeState]:
+        """Every state, in trial_id order."""
+        return [RopeState(*values) for values in itertools.product(*self._axes())]
+
+
+PAPER_GRID = StateGrid()

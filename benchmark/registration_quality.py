@@ -1,0 +1,102 @@
+"""How often TPS-RPM maps the training rope onto a test rope the right way round.
+
+A registration is good when the training rope's root and free end land (row argmax of the
+correspondence) within one node of the test rope's root and free end, and the argmax never
+steps back along the test rope by more than one node as it walks the training rope (no fold).
+Because TSM-RPM's Eq. (13) reuses this correspondence, a fold or a flip spoils both methods.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict
+
+import numpy as np
+import pandas as pd
+
+from benchmark.grid import TRAINING_STATE, StateGrid
+from tsmrpm import RPMConfig, tps_rpm
+
+VARIANTS = {"default": None, "root-anchored": [(0, 0)]}
+
+
+def ends_and_order(correspondence: np.ndarray, tolerance_nodes: int = 1) -> tuple[bool, bool]:
+    """(ends_right, no_fold) of an (N, N') correspondence between two root-first ropes."""
+    best = np.argmax(correspondence, axis=1)
+    last = correspondence.shape[1] - 1
+    ends_right = bool(best[0] <= tolerance_nodes and best[-1] >= last - tolerance_nodes)
+    no_fold = bool(np.all(np.diff(best) >= -tolerance_nodes))
+    return ends_right, no_fold
+
+
+def evaluate_state(grid: StateGrid, trial_id: int, variant: str, config: RPMConfig) -> dict:
+    """Register the training rope onto state `trial_id` of `grid`; one row of results."""
+    state = grid.state(trial_id)
+    started = time.perf_counter()
+    registration = tps_rpm(
+        TRAINING_STATE.nodes(), state.nodes(), config, fixed_pairs=VARIANTS[variant]
+    )
+    elapsed = time.perf_counter() - started
+    ends_right, no_fold = ends_and_order(registration.correspondence)
+    return {
+        "trial_id": trial_id,
+        "variant": variant,
+        **asdict(state),
+        "good": ends_right and no_fold,
+        "ends_right": ends_right,
+        "no_fold": no_fold,
+        "objective": registration.objective,
+        "registration_s": elapsed,
+    }
+
+
+def _evaluate_chunk(args) -> list[dict]:
+    grid, trial_ids, variant, config = args
+    return [evaluate_state(grid, trial_id, variant, config) for trial_id in trial_ids]
+
+
+def measure(
+    grid: StateGrid,
+    variants: list[str],
+    config: RPMConfig = RPMConfig(),
+    every: int = 1,
+    workers: int = 1,
+) -> pd.DataFrame:
+    """Rows for every `every`-th state of `grid` and each variant, in trial_id order.
+
+    The rows do not depend on `workers`: each state is registered independently.
+    """
+    unknown = set(variants) - set(VARIANTS)
+    if unknown:
+        raise ValueError(f"Expected `variants` among {sorted(VARIANTS)}, got {sorted(unknown)}.")
+    trial_ids = list(range(0, len(grid), every))
+    chunks = [
+        (grid, trial_ids[start : start + 64], variant, config)
+        for variant in variants
+        for start in range(0, len(trial_ids), 64)
+    ]
+    if workers > 1:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=context) as pool:
+            rows = [row for chunk in pool.map(_evaluate_chunk, chunks) for row in chunk]
+    else:
+        rows = [row for chunk in map(_evaluate_chunk, chunks) for row in chunk]
+    return pd.DataFrame(rows)
+
+
+def summarize(rows: pd.DataFrame) -> pd.DataFrame:
+    """Rate of good registrations per variant, overall and per corner angle theta_c."""
+    per_angle = rows.pivot_table(
+        index="variant", columns="theta_c_deg", values="good", aggfunc="mean"
+    )
+    per_angle.columns = [f"theta_c={angle:g}" for angle in per_angle.columns]
+    overall = rows.groupby("variant").agg(
+        states=("good", "size"),
+        good=("good", "mean"),
+        ends_right=("ends_right", "mean"),
+        no_fold=("no_fold", "mean"),
+        median_registration_s=("registration_s", "median"),
+    )
+    return overall.join(per_angle)

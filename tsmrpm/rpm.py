@@ -1,0 +1,412 @@
+"""TPS-RPM: robust point matching with thin plate splines and deterministic annealing (Eq. 1-7)."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+from tsmrpm._validation import as_points
+from tsmrpm.tps import TPS, TPSBasis
+
+# Below this the log-domain kernel is treated as zero (exp(-700) is near the double limit).
+_LOG_FLOOR = -700.0
+# Guards the normalisations against a row or column left empty by `fixed_pairs`.
+_TINY = 1e-300
+
+
+@dataclass(frozen=True)
+class RPMConfig:
+    """Settings of TPS-RPM. The defaults are the paper's schedule (Section V), in metres.
+
+    Attributes
+    ----------
+    T0 : float
+        Initial temperature (length^2): Eq. (4) spreads each correspondence over about sqrt(T).
+    lam0 : float
+        Initial bending regularisation lambda of Eq. (6).
+    rate : float
+        Annealing rate in (0, 1): T and lambda are multiplied by it after every step.
+    T_min : float
+        Annealing stops once T <= T_min (the paper's 1e-5 gives 118 steps).
+    lam_min : float
+        Floor on lambda during annealing. 0 follows the paper; a small floor stops the far part
+        of a rope from folding back as lambda falls towards 2e-4.
+    inner_iterations : int
+        Correspondence/TPS updates per temperature (the paper: 1).
+    outlier_distance : float
+        A point farther than this from every point of the other cloud goes, as T falls, to the
+        outlier row or column of Eq. (2): its entry there is exp(-outlier_distance^2 / 2T) / T.
+    sinkhorn_iterations : int
+        Cap on the alternating row/column normalisations per correspondence update.
+    sinkhorn_tol : float
+        Normalisation stops once every row and column sum is within this of 1.
+    affine_regularization : float
+        Pull of the TPS's linear part A towards the nearest proper rotation R, relative to
+        lambda: every fit adds affine_regularization * lambda * |A - R|^2, with R the rotation
+        of the previous step's A. It keeps the map from shearing, collapsing or reflecting the
+        cloud (a reflection is how a symmetric L gets its ends swapped) without favouring any
+        orientation. 0 leaves the affine part free, as the paper.
+    rotation_starts : int
+        Number of rigid initialisations tried: the source is rotated about its centroid by
+        k * 360 / rotation_starts degrees (about the normal of its best-fit plane in 3D) and
+        moved onto the target's centroid, and the annealing is run from each; the registration
+        with the lowest objective wins. 1 starts from the identity, as the paper.
+    normalize : bool
+        False: T, lambda and outlier_distance are in the clouds' own units (metres for the
+        paper's schedule). True: the clouds are first scaled so that the source's RMS radius is
+        `normalized_radius`, which makes the schedule relative to the clouds' size.
+    normalized_radius : float
+        The RMS radius used when `normalize` is True; the default is that of the paper's 40 cm
+        L-shaped rope in metres, so the same schedule serves clouds of any unit.
+    """
+
+    T0: float = 0.05
+    lam0: float = 1.0
+    rate: float = 0.93
+    T_min: float = 1e-5
+    lam_min: float = 0.0
+    inner_iterations: int = 1
+    outlier_distance: float = 0.1
+    sinkhorn_iterations: int = 30
+    sinkhorn_tol: float = 1e-3
+    affine_regularization: float = 1.0
+    rotation_starts: int = 4
+    normalize: bool = False
+    normalized_radius: float = 0.1
+
+    def __post_init__(self):
+        positive = ("T0", "T_min", "outlier_distance", "sinkhorn_tol", "normalized_radius")
+        for name in positive:
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"RPMConfig.{name} must be a finite number > 0, got {value!r}.")
+        for name in ("lam0", "lam_min", "affine_regularization"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"RPMConfig.{name} must be a finite number >= 0, got {value!r}.")
+        if not 0 < self.rate < 1:
+            raise ValueError(f"RPMConfig.rate must lie in (0, 1), got {self.rate!r}.")
+        if self.T_min >= self.T0:
+            raise ValueError(
+                f"RPMConfig.T_min must be smaller than T0, got T_min={self.T_min!r} >= "
+                f"T0={self.T0!r}."
+            )
+        for name in ("inner_iterations", "sinkhorn_iterations", "rotation_starts"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"RPMConfig.{name} must be an integer >= 1, got {value!r}.")
+        if not isinstance(self.normalize, bool):
+            raise ValueError(f"RPMConfig.normalize must be a bool, got {self.normalize!r}.")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of annealing steps: temperatures T0 * rate^k for k = 0 .. n_steps - 1."""
+        return int(np.floor(np.log(self.T_min / self.T0) / np.log(self.rate))) + 1
+
+    def schedule(self) -> tuple[np.ndarray, np.ndarray]:
+        """Temperatures and lambdas of every annealing step, each (n_steps,)."""
+        powers = self.rate ** np.arange(self.n_steps)
+        return self.T0 * powers, np.maximum(self.lam0 * powers, self.lam_min)
+
+
+
+@dataclass(frozen=True)
+class Registration:
+    """Result of :func:`tps_rpm`.
+
+    Attributes
+    ----------
+    transform : TPS
+        f, taking source points onto the target.
+    correspondence : (N, N') array
+        The soft correspondence M of the last step, outlier row and column removed.
+    objective : float
+        Eq. (1) at the last step: data_term + lam * bending_energy + T * sum m log m. The paper
+        uses it as the shape distortion between two clouds (units of length^2).
+    data_term : float
+        sum_ij m_ij |y_j - f(x_i)|^2 (length^2).
+    bending_energy : float
+        ||f||^2_TPS as tr(W^T K W).
+    temperature : float
+        T of the last step.
+    regularization : float
+        lambda of the last step.
+    n_iter : int
+        Correspondence/TPS updates performed (steps * inner iterations) for the chosen start.
+    start : int
+        Index of the rigid initialisation that won (0 for the identity).
+    """
+
+    transform: TPS
+    correspondence: np.ndarray
+    objective: float
+    data_term: float
+    bending_energy: float
+    temperature: float
+    regularization: float
+    n_iter: int
+    start: int
+
+
+def tps_rpm(source, target, config: RPMConfig = RPMConfig(), fixed_pairs=None) -> Registration:
+    """Register `source` onto `target` by TPS-RPM (Chui and Rangarajan; the paper's Eq. 1-7).
+
+    Parameters
+    ----------
+    source : (N, n) array
+        Points x_i, n = 2 or 3, N >= n + 1.
+    target : (N', n) array
+        Points y_j, N' >= 1; N' may differ from N.
+    config : RPMConfig
+        Annealing schedule and robustness settings.
+    fixed_pairs : sequence of (i, j), optional
+        Known correspondences: row i and column j of M are held at the indicator of (i, j),
+        e.g. ``[(0, 0)]`` to anchor a rope's fixed root.
+
+    Returns
+    -------
+    Registration
+    """
+    source = as_points(source, "source")
+    dim = source.shape[1]
+    if source.shape[0] < dim + 1:
+        raise ValueError(
+            f"Expected `source` to have at least {dim + 1} points for a {dim}D TPS, "
+            f"got {source.shape[0]}."
+        )
+    target = as_points(target, "target", dim=dim)
+    pairs = _check_pairs(fixed_pairs, source.shape[0], target.shape[0])
+
+    shift = source.mean(axis=0)
+    scale = 1.0
+    if config.normalize:
+        radius = float(np.sqrt(np.mean(np.sum((source - shift) ** 2, axis=1))))
+        scale = radius / config.normalized_radius if radius > 0 else 1.0
+    else:
+        _warn_if_units_look_wrong(source, target, config)
+    x = (source - shift) / scale
+    y = (target - shift) / scale
+
+    best = None
+    for start, initial in enumerate(_rigid_starts(x, y, config.rotation_starts)):
+        candidate = _anneal(x, y, initial, config, pairs)
+        if best is None or candidate.objective < best.objective:
+            best = candidate
+            best_start = start
+    return _to_caller_units(best, best_start, shift, scale, dim)
+
+
+def _check_pairs(fixed_pairs, n_source: int, n_target: int) -> np.ndarray:
+    if fixed_pairs is None:
+        return np.zeros((0, 2), dtype=int)
+    pairs = np.asarray(fixed_pairs)
+    if pairs.size == 0:
+        return np.zeros((0, 2), dtype=int)
+    if pairs.ndim != 2 or pairs.shape[1] != 2 or not np.issubdtype(pairs.dtype, np.integer):
+        raise ValueError(
+            f"Expected `fixed_pairs` to be integer pairs of shape (K, 2), got {pairs.shape}."
+        )
+    if np.any(pairs < 0) or np.any(pairs[:, 0] >= n_source) or np.any(pairs[:, 1] >= n_target):
+        raise ValueError(
+            f"Expected `fixed_pairs` rows (i, j) with 0 <= i < {n_source} and 0 <= j < {n_target}."
+        )
+    if len(set(pairs[:, 0])) < len(pairs) or len(set(pairs[:, 1])) < len(pairs):
+        raise ValueError("Expected `fixed_pairs` to use each source and target index once.")
+    return pairs.astype(int)
+
+
+def _warn_if_units_look_wrong(source: np.ndarray, target: np.ndarray, config: RPMConfig) -> None:
+    extent = max(np.ptp(source, axis=0).max(), np.ptp(target, axis=0).max())
+    width = np.sqrt(config.T0)
+    if extent > 0 and not 1e-2 <= extent / width <= 1e2:
+        warnings.warn(
+            f"The clouds span {extent:.3g} units but sqrt(T0) = {width:.3g}: the schedule is in "
+            "the clouds' units (metres for the paper's defaults). Convert the clouds, or use "
+            "RPMConfig(normalize=True) to make the schedule relative to their size.",
+            UserWarning,
+            stacklevel=3,
+        )
+
+
+def _rigid_starts(x: np.ndarray, y: np.ndarray, count: int) -> list[TPS]:
+    """Initial transforms: the identity, then rotations about the source centroid onto the target's."""
+    dim = x.shape[1]
+    if count == 1:
+        return [TPS.identity(dim)]
+    axis = np.array([0.0, 0.0, 1.0])
+    if dim == 3:
+        axis = np.linalg.svd(x - x.mean(axis=0))[2][-1]
+    starts = []
+    for angle in 2 * np.pi * np.arange(count) / count:
+        rotation = _rotation(angle, axis)[:dim, :dim]
+        centre = x.mean(axis=0)
+        starts.append(
+            TPS(
+                centers=np.zeros((0, dim)),
+                weights=np.zeros((0, dim)),
+                linear=rotation.T,
+                translation=y.mean(axis=0) - centre @ rotation.T,
+                shift=np.zeros(dim),
+                scale=1.0,
+            )
+        )
+    return starts
+
+
+def _rotation(angle: float, axis: np.ndarray) -> np.ndarray:
+    """3x3 rotation by `angle` about unit `axis` (Rodrigues)."""
+    cross = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * cross + (1 - np.cos(angle)) * cross @ cross
+
+
+@dataclass(frozen=True)
+class _Annealed:
+    transform: TPS
+    match: np.ndarray  # (N + 1, N' + 1) with outlier row and column
+    objective: float
+    data_term: float
+    bending_energy: float
+    temperature: float
+    regularization: float
+    n_iter: int
+
+
+def _anneal(
+    x: np.ndarray, y: np.ndarray, initial: TPS, config: RPMConfig, pairs: np.ndarray
+) -> _Annealed:
+    basis = TPSBasis.of(x)
+    transform = initial
+    temperatures, lambdas = config.schedule()
+    n_iter = 0
+    for temperature, lam in zip(temperatures, lambdas, strict=True):
+        for _ in range(config.inner_iterations):
+            warped = transform(x)
+            match = _soft_correspondence(warped, y, temperature, config, pairs)
+            targets, weights = _soft_targets(match, warped, y)
+            transform = basis.fit(
+                targets,
+                lam,
+                weights,
+                config.affine_regularization * lam,
+                _nearest_rotation(transform.linear),
+            )
+            n_iter += 1
+    warped = transform(x)
+    match = _soft_correspondence(warped, y, temperatures[-1], config, pairs)
+    return _objective(transform, match, warped, y, temperatures[-1], lambdas[-1], n_iter)
+
+
+def _nearest_rotation(linear: np.ndarray) -> np.ndarray:
+    """The proper rotation closest to `linear` in the Frobenius norm (polar decomposition)."""
+    left, _, right = np.linalg.svd(linear)
+    if np.linalg.det(left @ right) < 0:
+        left[:, -1] *= -1
+    return left @ right
+
+
+def _soft_correspondence(
+    warped: np.ndarray, y: np.ndarray, temperature: float, config: RPMConfig, pairs: np.ndarray
+) -> np.ndarray:
+    """Eq. (4) with the outlier row and column of Eq. (2), normalised by Sinkhorn iterations.
+
+    Returns (N + 1, N' + 1); rows 0..N-1 and columns 0..N'-1 sum to 1, the outlier row and
+    column are free, and their shared corner is 0.
+    """
+    n, m = len(warped), len(y)
+    log_k = np.empty((n + 1, m + 1))
+    log_k[:n, :m] = -cdist(warped, y, "sqeuclidean") / (2 * temperature)
+    log_k[n, :] = log_k[:, m] = -(config.outlier_distance**2) / (2 * temperature)
+    # The 1/T factor of Eq. (4) is common to every entry, outliers included, and cancels under
+    # the normalisation; so do per-row and per-column factors of the inlier rows and columns,
+    # which are removed first to keep exp() in range.
+    log_k[:n] -= log_k[:n].max(axis=1, keepdims=True)
+    log_k[:, :m] -= log_k[:, :m].max(axis=0, keepdims=True)
+    kernel = np.exp(np.maximum(log_k, _LOG_FLOOR))
+    kernel[log_k <= _LOG_FLOOR] = 0.0
+    kernel[n, m] = 0.0
+    if len(pairs):
+        kernel[pairs[:, 0], :] = 0.0
+        kernel[:, pairs[:, 1]] = 0.0
+        kernel[pairs[:, 0], pairs[:, 1]] = 1.0
+    # Sinkhorn on the scalings: M = diag(a) K diag(b), with the outlier row's a and the outlier
+    # column's b held at 1 so that only the inlier rows and columns are normalised.
+    row_scale, column_scale = np.ones(n + 1), np.ones(m + 1)
+    inlier_rows = np.ascontiguousarray(kernel[:n])
+    inlier_columns = np.ascontiguousarray(kernel[:, :m].T)
+    for _ in range(config.sinkhorn_iterations):
+        row_mass = inlier_rows @ column_scale
+        if np.abs(row_scale[:n] * row_mass - 1).max() < config.sinkhorn_tol:
+            break
+        row_scale[:n] = 1.0 / np.maximum(row_mass, _TINY)
+        column_scale[:m] = 1.0 / np.maximum(inlier_columns @ row_scale, _TINY)
+    return row_scale[:, None] * kernel * column_scale[None, :]
+
+
+def _soft_targets(match: np.ndarray, warped: np.ndarray, y: np.ndarray):
+    """Targets y~_i of Eq. (6), normalised by each row's inlier mass, and that mass as weight.
+
+    A row with (almost) all its mass on the outlier column keeps its current position.
+    """
+    inlier = match[:-1, :-1]
+    mass = inlier.sum(axis=1)
+    safe = np.where(mass > 1e-12, mass, 1.0)
+    targets = np.where(mass[:, None] > 1e-12, inlier @ y / safe[:, None], warped)
+    return targets, mass
+
+
+def _objective(
+    transform: TPS,
+    match: np.ndarray,
+    warped: np.ndarray,
+    y: np.ndarray,
+    temperature: float,
+    lam: float,
+    n_iter: int,
+) -> _Annealed:
+    """Eq. (1) at the given T and lambda, over the inlier block of M."""
+    inlier = match[:-1, :-1]
+    data_term = float(np.sum(inlier * cdist(warped, y, "sqeuclidean")))
+    bending = transform.bending_energy
+    positive = inlier[inlier > 0]
+    entropy = float(temperature * np.sum(positive * np.log(positive)))
+    return _Annealed(
+        transform=transform,
+        match=match,
+        objective=data_term + lam * bending + entropy,
+        data_term=data_term,
+        bending_energy=bending,
+        temperature=temperature,
+        regularization=lam,
+        n_iter=n_iter,
+    )
+
+
+def _to_caller_units(
+    result: _Annealed, start: int, shift: np.ndarray, scale: float, dim: int
+) -> Registration:
+    """Express a registration of the normalised clouds in the caller's coordinates."""
+    t = result.transform
+    # f(p) = shift + scale * g((p - shift) / scale) with g = t; compose the two normalisations.
+    transform = TPS(
+        centers=t.centers,
+        weights=t.weights,
+        linear=t.linear,
+        translation=t.translation,
+        shift=shift + scale * t.shift,
+        scale=scale * t.scale,
+    )
+    power = 2 if dim == 2 else 1
+    return Registration(
+        transform=transform,
+        correspondence=result.match[:-1, :-1].copy(),
+        objective=result.objective * scale**2,
+        data_term=result.data_term * scale**2,
+        bending_energy=result.bending_energy * scale ** (2 - power),
+        temperature=result.temperature * scale**2,
+        regularization=result.regularization * scale**power,
+        n_iter=result.n_iter,
+        start=start,
+    )
