@@ -40,9 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     quality.add_argument("--out", type=Path, default=Path("results/registration-quality"))
-    quality.add_argument(
-        "--every", type=int, default=1, help="use every N-th state (1: all 7350)"
-    )
+    quality.add_argument("--every", type=int, default=1, help="use every N-th state (1: all 7350)")
     quality.add_argument(
         "--workers", type=int, default=os.cpu_count() or 1, help="worker processes"
     )

@@ -8,7 +8,7 @@ SUPPORTED_DIMS = (2, 3)
 
 
 def as_points(value, name: str, dim: int | None = None, min_points: int = 1) -> np.ndarray:
-    """Return `value` as a finite float array of shape (N, dim) or raise ValueError naming `name`."""
+    """`value` as a finite float array of shape (N, dim); else ValueError naming `name`."""
     points = np.asarray(value, dtype=float)
     expected = f"(N, {dim})" if dim is not None else "(N, 2) or (N, 3)"
     if points.ndim != 2:

@@ -13,6 +13,8 @@ from tsmrpm.tps import TPS, TPSBasis
 
 # Below this the log-domain kernel is treated as zero (exp(-700) is near the double limit).
 _LOG_FLOOR = -700.0
+# Relative margin by which a later rigid start must beat an earlier one.
+_TIE = 1e-6
 # Guards the normalisations against a row or column left empty by `fixed_pairs`.
 _TINY = 1e-300
 
@@ -112,7 +114,6 @@ class RPMConfig:
         return self.T0 * powers, np.maximum(self.lam0 * powers, self.lam_min)
 
 
-
 @dataclass(frozen=True)
 class Registration:
     """Result of :func:`tps_rpm`.
@@ -193,7 +194,8 @@ def tps_rpm(source, target, config: RPMConfig = RPMConfig(), fixed_pairs=None) -
     best = None
     for start, initial in enumerate(_rigid_starts(x, y, config.rotation_starts)):
         candidate = _anneal(x, y, initial, config, pairs)
-        if best is None or candidate.objective < best.objective:
+        # Symmetric clouds tie up to rounding; the start with the smaller rotation keeps them.
+        if best is None or candidate.objective < best.objective - _TIE * abs(best.objective):
             best = candidate
             best_start = start
     return _to_caller_units(best, best_start, shift, scale, dim)
@@ -232,7 +234,8 @@ def _warn_if_units_look_wrong(source: np.ndarray, target: np.ndarray, config: RP
 
 
 def _rigid_starts(x: np.ndarray, y: np.ndarray, count: int) -> list[TPS]:
-    """Initial transforms: the identity, then rotations about the source centroid onto the target's."""
+    """Initial transforms: rotations about the source centroid, moved onto the target's centroid,
+    smallest rotation first (0, +step, -step, ...)."""
     dim = x.shape[1]
     if count == 1:
         return [TPS.identity(dim)]
@@ -240,7 +243,9 @@ def _rigid_starts(x: np.ndarray, y: np.ndarray, count: int) -> list[TPS]:
     if dim == 3:
         axis = np.linalg.svd(x - x.mean(axis=0))[2][-1]
     starts = []
-    for angle in 2 * np.pi * np.arange(count) / count:
+    angles = 2 * np.pi * np.arange(count) / count
+    wrapped = np.angle(np.exp(1j * angles))
+    for angle in angles[np.lexsort((-wrapped, np.abs(wrapped)))]:
         rotation = _rotation(angle, axis)[:dim, :dim]
         centre = x.mean(axis=0)
         starts.append(

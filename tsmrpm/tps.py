@@ -44,10 +44,7 @@ def kernel(distances: np.ndarray, dim: int) -> np.ndarray:
 def _kernel_gradient_factor(distances: np.ndarray, dim: int) -> np.ndarray:
     """g(r) such that d sigma(|u - c|) / du = g(r) (u - c); 0 at r = 0 (a subgradient in 3D)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        if dim == 2:
-            values = 2.0 * np.log(distances) + 1.0
-        else:
-            values = -1.0 / distances
+        values = 2.0 * np.log(distances) + 1.0 if dim == 2 else -1.0 / distances
     return np.where(distances > 0, values, 0.0)
 
 
@@ -99,7 +96,7 @@ class TPS:
         return self.shift + self.scale * (u @ self.linear + self.translation + sigma @ self.weights)
 
     def jacobian(self, points) -> np.ndarray:
-        """Jacobian of f at `points` : (k, n) array; returns (k, n, n) with J[k, a, b] = df_a/dx_b."""
+        """Jacobian of f at `points` : (k, n) array; (k, n, n) with J[k, a, b] = df_a / dx_b."""
         points = as_points(points, "points", dim=self.dim)
         u = (points - self.shift) / self.scale
         offsets = u[:, None, :] - self.centers[None, :, :]  # (k, N, n)
@@ -205,7 +202,9 @@ class TPSBasis:
         reference = np.vstack([np.zeros((1, dim)), np.eye(dim)])
         rhs = [sqrt_w[:, None] * (v - self.affine_block @ reference)]
         if lam > 0 and n_gamma > 0:
-            blocks.append(np.hstack([np.sqrt(lam) * self.bending_root, np.zeros((n_gamma, dim + 1))]))
+            blocks.append(
+                np.hstack([np.sqrt(lam) * self.bending_root, np.zeros((n_gamma, dim + 1))])
+            )
             rhs.append(np.zeros((n_gamma, dim)))
         if alpha > 0:
             blocks.append(np.hstack([np.zeros((dim, n_gamma + 1)), np.sqrt(alpha) * np.eye(dim)]))

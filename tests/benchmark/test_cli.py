@@ -1,0 +1,35 @@
+import subprocess
+import sys
+
+import pandas as pd
+
+from benchmark.cli import main
+
+
+def test_console_script_prints_help():
+    result = subprocess.run(
+        [sys.executable, "-m", "benchmark.cli", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "registration-quality" in result.stdout
+
+
+def test_registration_quality_writes_rows_and_a_summary(tmp_path, capsys):
+    code = main(
+        ["registration-quality", "--every", "3000", "--workers", "1", "--out", str(tmp_path)]
+    )
+
+    assert code == 0
+    rows = pd.read_csv(tmp_path / "registrations.csv")
+    assert len(rows) == 2 * 3  # trial ids 0, 3000, 6000 for both variants
+    assert set(rows["variant"]) == {"default", "root-anchored"}
+    summary = pd.read_csv(tmp_path / "summary.csv", index_col=0)
+    assert "theta_c=45" in summary.columns
+    assert "good" in capsys.readouterr().out
+
+
+def test_bad_every_is_refused(capsys):
+    assert main(["registration-quality", "--every", "0"]) == 2
+    assert "--every" in capsys.readouterr().err

@@ -1,0 +1,27 @@
+import numpy as np
+
+from benchmark.grid import PAPER_GRID
+from benchmark.registration_quality import ends_and_order, measure, summarize
+
+
+def test_ends_and_order_reads_flips_and_folds():
+    identity = np.eye(21)
+    flipped = identity[::-1]
+    folded = identity[[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 12, 14, 16, 10, 11, 13, 15, 17, 18, 19, 20]]
+
+    assert ends_and_order(identity) == (True, True)
+    assert ends_and_order(flipped) == (False, True)  # reversed, but in order
+    assert ends_and_order(folded) == (True, False)
+
+
+def test_measure_registers_a_grid_subset_the_right_way_round_on_any_number_of_workers():
+    every = len(PAPER_GRID) // 6 + 1
+
+    serial = measure(PAPER_GRID, ["default"], every=every, workers=1)
+    parallel = measure(PAPER_GRID, ["default"], every=every, workers=2)
+
+    assert list(serial["trial_id"]) == list(range(0, len(PAPER_GRID), every))
+    assert serial["good"].all()
+    assert serial.drop(columns="registration_s").equals(parallel.drop(columns="registration_s"))
+    summary = summarize(serial)
+    assert summary.loc["default", "good"] == 1.0
