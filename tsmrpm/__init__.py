@@ -4,7 +4,27 @@ Tang, Liu, Chen and Tomizuka, "Robotic Manipulation of Deformable Objects by Tan
 Mapping and Non-Rigid Registration", IROS 2016. numpy and scipy only.
 """
 
+from tsmrpm.rotations import orthogonalize
 from tsmrpm.rpm import Registration, RPMConfig, tps_rpm
+from tsmrpm.shape import StretchCheck, shape_distortion, shape_rms_distance, stretch_check
 from tsmrpm.tps import TPS, fit_tps
+from tsmrpm.transfer import TPSTransfer, tps_transfer
+from tsmrpm.tsm import TSMTransfer, tsm_transfer, unit_tangents
 
-__all__ = ["TPS", "RPMConfig", "Registration", "fit_tps", "tps_rpm"]
+__all__ = [
+    "TPS",
+    "RPMConfig",
+    "Registration",
+    "StretchCheck",
+    "TPSTransfer",
+    "TSMTransfer",
+    "fit_tps",
+    "orthogonalize",
+    "shape_distortion",
+    "shape_rms_distance",
+    "stretch_check",
+    "tps_rpm",
+    "tps_transfer",
+    "tsm_transfer",
+    "unit_tangents",
+]

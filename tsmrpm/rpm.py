@@ -9,6 +9,7 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from tsmrpm._validation import as_points
+from tsmrpm.rotations import nearest_rotation, rotation_about
 from tsmrpm.tps import TPS, TPSBasis
 
 # Below this the log-domain kernel is treated as zero (exp(-700) is near the double limit).
@@ -246,7 +247,7 @@ def _rigid_starts(x: np.ndarray, y: np.ndarray, count: int) -> list[TPS]:
     angles = 2 * np.pi * np.arange(count) / count
     wrapped = np.angle(np.exp(1j * angles))
     for angle in angles[np.lexsort((-wrapped, np.abs(wrapped)))]:
-        rotation = _rotation(angle, axis)[:dim, :dim]
+        rotation = rotation_about(axis, angle)[:dim, :dim]
         centre = x.mean(axis=0)
         starts.append(
             TPS(
@@ -259,12 +260,6 @@ def _rigid_starts(x: np.ndarray, y: np.ndarray, count: int) -> list[TPS]:
             )
         )
     return starts
-
-
-def _rotation(angle: float, axis: np.ndarray) -> np.ndarray:
-    """3x3 rotation by `angle` about unit `axis` (Rodrigues)."""
-    cross = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * cross + (1 - np.cos(angle)) * cross @ cross
 
 
 @dataclass(frozen=True)
@@ -296,20 +291,12 @@ def _anneal(
                 lam,
                 weights,
                 config.affine_regularization * lam,
-                _nearest_rotation(transform.linear),
+                nearest_rotation(transform.linear),
             )
             n_iter += 1
     warped = transform(x)
     match = _soft_correspondence(warped, y, temperatures[-1], config, pairs)
     return _objective(transform, match, warped, y, temperatures[-1], lambdas[-1], n_iter)
-
-
-def _nearest_rotation(linear: np.ndarray) -> np.ndarray:
-    """The proper rotation closest to `linear` in the Frobenius norm (polar decomposition)."""
-    left, _, right = np.linalg.svd(linear)
-    if np.linalg.det(left @ right) < 0:
-        left[:, -1] *= -1
-    return left @ right
 
 
 def _soft_correspondence(

@@ -1,0 +1,265 @@
+"""Trajectory transfer by tangent space mapping, TSM-RPM (Section IV, Eq. 10-13).
+
+Curves are ordered polylines, root first. Segment k joins nodes k and k + 1; its unit tangent is
+phi_k = (x_{k+1} - x_k) / |x_{k+1} - x_k|, a unit vector in R^n (the paper's Psi), never an angle:
+tangents are mapped as unit vectors with normalised weights and renormalised, which is right
+across +-180 degrees, where averaging angles is not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tsmrpm._validation import as_array, as_points
+from tsmrpm.rotations import best_rotation, frames_along, rotation_between
+from tsmrpm.rpm import Registration, RPMConfig, tps_rpm
+
+VARIANTS = ("cartesian", "tangent")
+FRAMES = ("root", "best-fit", "world")
+# Below this a mapped tangent is treated as cancelled out (opposite tangents averaged).
+_CANCELLED = 1e-9
+
+
+@dataclass(frozen=True)
+class TSMTransfer:
+    """Result of :func:`tsm_transfer`.
+
+    Attributes
+    ----------
+    grasp_index : int
+        j_G, the test node the moving gripper holds (Eq. 11).
+    positions : (T, n) array
+        The grasp trajectory p_{j_G}^t (Eq. 12); positions[0] is the observed test node j_G.
+    shapes : (T, N', n) array
+        The predicted test curve at every frame; shapes[0] is the observed test curve.
+    tangents : (T, N' - 1, n) array
+        Unit tangents Psi^t of the test segments (Eq. 10 or 13).
+    rotations : (T, n, n) array
+        A gripper frame per frame, first column along the tangent at the grasp node (see
+        :func:`tsmrpm.rotations.frames_along`; a yaw about the table's normal in 2D).
+    registration : Registration
+        The Cartesian registration of the curves ("cartesian") or of their tangent graphs
+        ("tangent").
+    alignment : (n, n) array
+        The rotation applied to the training tangents before mapping (see `frame`).
+    """
+
+    grasp_index: int
+    positions: np.ndarray
+    shapes: np.ndarray
+    tangents: np.ndarray
+    rotations: np.ndarray
+    registration: Registration
+    alignment: np.ndarray
+
+
+def tsm_transfer(
+    train_frames,
+    test_points,
+    grasp_index: int,
+    config: RPMConfig | None = None,
+    variant: str = "cartesian",
+    frame: str = "root",
+    fixed_pairs=None,
+) -> TSMTransfer:
+    """Transfer a demonstration onto a test curve in tangent space (TSM-RPM).
+
+    Parameters
+    ----------
+    train_frames : (T, N, n) array
+        The training curve at every demonstration frame, root first, n = 2 or 3.
+    test_points : (N', n) array
+        The test curve, root first; N' may differ from N.
+    grasp_index : int
+        i_G, the training node the moving gripper holds, 0 <= i_G < N.
+    config : RPMConfig, optional
+        Settings of the registration. Default: ``RPMConfig()`` for "cartesian", and
+        ``RPMConfig(rotation_starts=1)`` for "tangent", whose graphs already share the
+        arc-length axis and have their end segments anchored to each other.
+    variant : {"cartesian", "tangent"}
+        "cartesian" (Eq. 13, the default, which the paper found to work best): register the
+        curves in Cartesian space and map training tangents with its correspondence.
+        "tangent" (Eq. 10): register the tangent graphs (arc length / length, unit tangent) of
+        the first frames, with the first and last segments anchored (the curves are ordered),
+        and map the training tangents of every frame through f_TSM and its correspondence.
+        Planar curves only (the graph of a 3D curve is 4D), N >= 5 and N' >= 3.
+    frame : {"root", "best-fit", "world"}
+        "cartesian" only: the frame in which training tangents are copied. "root" (default):
+        turned by the rotation taking the training root segment's tangent to the test root
+        segment's (in 3D the smallest such rotation), so a demonstration relative to the held
+        root is replayed relative to the test root, and a rotated test curve gets a rotated
+        result. "best-fit": turned by the rotation that best aligns all first-frame tangents
+        under the correspondence (weighted Kabsch; rotation-equivariant in 3D too). "world":
+        Eq. (13) literally, tangents copied in the world frame.
+    fixed_pairs : sequence of (i, j), optional
+        Known node correspondences for the Cartesian registration (e.g. ``[(0, 0)]``).
+
+    Segment weights come from node weights: training segment i (nodes i, i + 1) matches test
+    segment j (nodes j, j + 1) by (M[i, j] + M[i+1, j+1]) / 2, normalised over the training
+    segments for every test segment; a test segment with no weight at all takes the training
+    segment at the same fraction of the arc length. The predicted shapes are integrated from
+    the test root with the test curve's own segment lengths (Eq. 12), so every shape has the
+    test curve's length exactly (Theorem 1).
+    """
+    train_frames = as_array(train_frames, "train_frames", (None, None, None))
+    frames, nodes, dim = train_frames.shape
+    if frames < 1 or dim not in (2, 3) or nodes < dim + 1:
+        raise ValueError(
+            "Expected `train_frames` to have shape (T, N, n) with T >= 1, n = 2 or 3 and "
+            f"N >= n + 1, got {train_frames.shape}."
+        )
+    test_points = as_points(test_points, "test_points", dim=dim, min_points=2)
+    if isinstance(grasp_index, bool) or not isinstance(grasp_index, int | np.integer):
+        raise ValueError(f"Expected `grasp_index` to be an integer, got {grasp_index!r}.")
+    if not 0 <= grasp_index < nodes:
+        raise ValueError(f"Expected `grasp_index` in [0, {nodes}), got {grasp_index}.")
+    if variant not in VARIANTS:
+        raise ValueError(f"Expected `variant` in {VARIANTS}, got {variant!r}.")
+    if frame not in FRAMES:
+        raise ValueError(f"Expected `frame` in {FRAMES}, got {frame!r}.")
+    if variant == "tangent" and dim != 2:
+        raise ValueError(
+            "variant='tangent' needs planar curves (n = 2): the tangent graph of a 3D curve is 4D."
+        )
+    if variant == "tangent" and (nodes < 5 or len(test_points) < 3):
+        raise ValueError(
+            "variant='tangent' needs `train_frames` with N >= 5 and `test_points` with N' >= 3 "
+            f"nodes, got N = {nodes} and N' = {len(test_points)}."
+        )
+    train_tangents = unit_tangents(train_frames, "train_frames")  # (T, N-1, n)
+    test_tangents = unit_tangents(test_points, "test_points")  # (N'-1, n)
+    if variant == "cartesian":
+        mapped, registration, test_grasp, alignment = _map_cartesian(
+            train_frames,
+            train_tangents,
+            test_points,
+            test_tangents,
+            grasp_index,
+            config or RPMConfig(),
+            frame,
+            fixed_pairs,
+        )
+    else:
+        mapped, registration, test_grasp = _map_tangent_graphs(
+            train_frames,
+            train_tangents,
+            test_points,
+            test_tangents,
+            grasp_index,
+            config or RPMConfig(rotation_starts=1),
+        )
+        alignment = np.eye(dim)
+    mapped[0] = test_tangents  # the first frame is the observed test curve
+    lengths = np.linalg.norm(np.diff(test_points, axis=0), axis=1)
+    # Eq. (12): integrate unit tangents times the test's own segment lengths from its root.
+    steps = mapped * lengths[None, :, None]
+    shapes = np.concatenate(
+        [
+            np.broadcast_to(test_points[0], (frames, 1, dim)),
+            test_points[0] + np.cumsum(steps, axis=1),
+        ],
+        axis=1,
+    )
+    grasp_tangents = mapped[:, max(test_grasp - 1, 0)]
+    return TSMTransfer(
+        grasp_index=test_grasp,
+        positions=shapes[:, test_grasp].copy(),
+        shapes=shapes,
+        tangents=mapped,
+        rotations=frames_along(grasp_tangents),
+        registration=registration,
+        alignment=alignment,
+    )
+
+
+def unit_tangents(curves: np.ndarray, name: str) -> np.ndarray:
+    """Unit tangents of the segments of root-first polylines: (..., N, n) -> (..., N - 1, n)."""
+    steps = np.diff(curves, axis=-2)
+    lengths = np.linalg.norm(steps, axis=-1, keepdims=True)
+    if np.any(lengths <= 0):
+        raise ValueError(f"Expected `{name}` to have no zero-length segments (repeated nodes).")
+    return steps / lengths
+
+
+def segment_weights(correspondence: np.ndarray) -> np.ndarray:
+    """(N, N') node correspondence -> (N - 1, N' - 1) segment weights, columns summing to 1."""
+    return _normalise_columns((correspondence[:-1, :-1] + correspondence[1:, 1:]) / 2)
+
+
+def _combine(weights: np.ndarray, tangents: np.ndarray) -> np.ndarray:
+    """Psi_j = normalise(sum_i w_ij phi_i) for tangents (T, N-1, n); (T, N'-1, n).
+
+    Where opposite tangents cancel, the segment takes the tangent of its heaviest match.
+    """
+    mixed = np.einsum("ij,tin->tjn", weights, tangents)
+    norms = np.linalg.norm(mixed, axis=-1, keepdims=True)
+    heaviest = tangents[:, np.argmax(weights, axis=0)]
+    return np.where(norms > _CANCELLED, mixed / np.where(norms > 0, norms, 1.0), heaviest)
+
+
+def _map_cartesian(
+    train_frames, train_tangents, test_points, test_tangents, grasp_index, config, frame, pairs
+):
+    """Eq. (13): the Cartesian correspondence M' maps training tangents to test tangents."""
+    registration = tps_rpm(train_frames[0], test_points, config, fixed_pairs=pairs)
+    correspondence = registration.correspondence
+    weights = segment_weights(correspondence)
+    dim = test_points.shape[1]
+    if frame == "root":
+        alignment = rotation_between(train_tangents[0, 0], test_tangents[0])
+    elif frame == "best-fit":
+        alignment = best_rotation(train_tangents[0], test_tangents, weights)
+    else:
+        alignment = np.eye(dim)
+    mapped = _combine(weights, train_tangents @ alignment.T)
+    test_grasp = int(np.argmax(correspondence[grasp_index]))  # Eq. (11)
+    return mapped, registration, test_grasp, alignment
+
+
+def _tangent_graph(curve: np.ndarray, tangents: np.ndarray) -> np.ndarray:
+    """Points (arc length of the segment's midpoint / curve length, unit tangent), (N-1, 1+n).
+
+    Both coordinates span about 1, so the paper's metric schedule suits the graphs as it is.
+    """
+    lengths = np.linalg.norm(np.diff(curve, axis=0), axis=1)
+    middles = (np.cumsum(lengths) - lengths / 2) / lengths.sum()
+    return np.column_stack([middles, tangents])
+
+
+def _map_tangent_graphs(
+    train_frames, train_tangents, test_points, test_tangents, grasp_index, config
+):
+    """Eq. (10): register the first tangent graphs, then psi^t = sum_i M_ij f_TSM(phi_i^t).
+
+    Both curves are ordered, so the graphs' first and last segments are anchored to each other.
+    """
+    train_graph = _tangent_graph(train_frames[0], train_tangents[0])
+    test_graph = _tangent_graph(test_points, test_tangents)
+    ends = [(0, 0), (len(train_graph) - 1, len(test_graph) - 1)]
+    registration = tps_rpm(train_graph, test_graph, config, fixed_pairs=ends)
+    weights = _normalise_columns(registration.correspondence.copy())
+    graphs = np.concatenate(
+        [np.broadcast_to(train_graph[:, :1], train_tangents.shape[:2] + (1,)), train_tangents],
+        axis=2,
+    )
+    warped = registration.transform(graphs.reshape(-1, graphs.shape[-1])).reshape(graphs.shape)
+    mapped = _combine(weights, warped[..., 1:])
+    # Eq. (11) on segments: node i_G ends training segment i_G - 1.
+    segment_match = registration.correspondence[max(grasp_index - 1, 0)]
+    test_grasp = 0 if grasp_index == 0 else int(np.argmax(segment_match)) + 1
+    return mapped, registration, test_grasp
+
+
+def _normalise_columns(weights: np.ndarray) -> np.ndarray:
+    """Columns summing to 1; an empty column takes the row at the same arc-length fraction."""
+    n_rows, n_columns = weights.shape
+    totals = weights.sum(axis=0)
+    empty = totals <= 1e-12
+    if np.any(empty):
+        fraction = np.arange(n_columns)[empty] / max(n_columns - 1, 1)
+        weights[:, empty] = 0.0
+        weights[np.rint(fraction * (n_rows - 1)).astype(int), np.flatnonzero(empty)] = 1.0
+        totals = weights.sum(axis=0)
+    return weights / totals
