@@ -139,7 +139,8 @@ class Registration:
     n_iter : int
         Correspondence/TPS updates performed (steps * inner iterations) for the chosen start.
     start : int
-        Index of the rigid initialisation that won (0 for the identity).
+        Index of the rigid initialisation that won, in the order of `RPMConfig.rotation_starts`
+        (0: no rotation).
     """
 
     transform: TPS

@@ -36,3 +36,10 @@ def random_curve(rng, nodes, dim=2, turn=0.6):
         steps = np.cumsum(rng.normal(size=(nodes - 1, 3)), axis=0) + [3.0, 0.0, 0.0]
         steps /= np.linalg.norm(steps, axis=1, keepdims=True)
     return np.vstack([np.zeros(dim), np.cumsum(steps * lengths[:, None], axis=0)])
+
+
+def assert_proper_rotations(rotations, atol=1e-12):
+    """Every (n, n) matrix in `rotations` is orthonormal with determinant +1."""
+    identity = np.broadcast_to(np.eye(rotations.shape[-1]), rotations.shape)
+    np.testing.assert_allclose(rotations.transpose(0, 2, 1) @ rotations, identity, atol=atol)
+    np.testing.assert_allclose(np.linalg.det(rotations), 1.0, atol=atol)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from tests.tsmrpm.ropes import l_rope, rotation_2d, straightening_demo
+from tests.tsmrpm.ropes import assert_proper_rotations, l_rope, rotation_2d, straightening_demo
 from tsmrpm import orthogonalize, tps_transfer
 
 
@@ -49,10 +49,7 @@ def test_warped_rotations_are_proper(method):
         orthogonalization=method,
     )
 
-    rotations = result.rotations
-    identity = np.broadcast_to(np.eye(3), rotations.shape)
-    np.testing.assert_allclose(rotations.transpose(0, 2, 1) @ rotations, identity, atol=1e-12)
-    np.testing.assert_allclose(np.linalg.det(rotations), 1.0, atol=1e-12)
+    assert_proper_rotations(result.rotations)
 
 
 def test_cross_keeps_the_approach_axis_exactly_and_svd_is_the_nearest_rotation():

@@ -3,7 +3,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.tsmrpm.ropes import l_rope, random_curve, rotation_2d, straightening_demo
+from tests.tsmrpm.ropes import (
+    assert_proper_rotations,
+    l_rope,
+    random_curve,
+    rotation_2d,
+    straightening_demo,
+)
 from tsmrpm import stretch_check, tps_transfer, tsm_transfer
 
 VARIANTS = ["cartesian", "tangent"]
@@ -107,12 +113,7 @@ def test_tsm_rotations_are_proper_and_follow_the_grasp_tangent():
     result = tsm_transfer(demo, l_rope(first_side=0.16, corner_deg=75.0), 20)
 
     rotations = result.rotations
-    np.testing.assert_allclose(
-        rotations.transpose(0, 2, 1) @ rotations,
-        np.broadcast_to(np.eye(2), rotations.shape),
-        atol=1e-12,
-    )
-    np.testing.assert_allclose(np.linalg.det(rotations), 1.0, atol=1e-12)
+    assert_proper_rotations(rotations)
     np.testing.assert_allclose(rotations[:, :, 0], result.tangents[:, 19], atol=1e-12)
 
 
@@ -149,12 +150,7 @@ def test_3d_ropes_transfer_with_the_best_fit_frame_equivariantly():
     np.testing.assert_allclose(curve_length(plain.shapes), curve_length(test), atol=1e-9)
     np.testing.assert_allclose(moved.positions, plain.positions @ rotation.T + 0.05, atol=1e-3)
     rotations = plain.rotations
-    np.testing.assert_allclose(
-        rotations.transpose(0, 2, 1) @ rotations,
-        np.broadcast_to(np.eye(3), rotations.shape),
-        atol=1e-9,
-    )
-    np.testing.assert_allclose(np.linalg.det(rotations), 1.0, atol=1e-9)
+    assert_proper_rotations(rotations, atol=1e-9)
 
 
 def test_test_rope_with_more_nodes_than_training():
