@@ -1,0 +1,85 @@
+"""Settings of the simulated scene: physics, rope, layout of the arms, grasping and motion."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from sim.rope import RopeConfig
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything a trial's physics depends on (SI units, angles in radians).
+
+    Attributes
+    ----------
+    time_step_s : float
+        Physics and control tick.
+    solver_iterations : int
+        Bullet's constraint solver iterations per step.
+    solver_residual_threshold : float
+        Bullet's early exit of the solver (the default 1e-7 costs twice the time).
+    rope : RopeConfig
+        The rope.
+    root_arm_base : (x, y, yaw)
+        Base of the arm holding the root, in the frame of the trial's root pose (origin at P0,
+        x along theta0): the arms stand on a fixture that is placed with the rope's root.
+    free_arm_base : (x, y, yaw)
+        Base of the arm moving the grasp point, in the same frame.
+    grasp_max_force_n : float
+        Force limit of each grasp constraint.
+    tensile_limit_n : float
+        The free grasp lets go (the rope severs) when its constraint force exceeds this.
+    sever_tolerance_m : float
+        The rope severs when the grippers are farther apart than its length plus this.
+    max_tcp_speed_m_s : float
+        Cartesian speed of the moving gripper between waypoints.
+    ik_tolerance_m : float
+        A waypoint whose IK solution misses it by more than this is unreachable.
+    settle_s : float
+        Simulated time for the rope to settle after grasping and after the last waypoint.
+    shaft_radius_m, shaft_height_m : float
+        The vertical shaft of the winding task (placed only when a task asks for it).
+    max_speed_m_s : float
+        A segment faster than this means the simulation has blown up.
+    """
+
+    time_step_s: float = 1.0 / 240.0
+    solver_iterations: int = 10
+    solver_residual_threshold: float = 1e-4
+    rope: RopeConfig = field(default_factory=RopeConfig)
+    root_arm_base: tuple[float, float, float] = (-0.45, -0.10, 0.0)
+    free_arm_base: tuple[float, float, float] = (0.10, 0.75, -1.5707963267948966)
+    grasp_max_force_n: float = 20.0
+    tensile_limit_n: float = 10.0
+    sever_tolerance_m: float = 0.005
+    max_tcp_speed_m_s: float = 0.10
+    ik_tolerance_m: float = 1e-3
+    settle_s: float = 0.25
+    shaft_radius_m: float = 0.02
+    shaft_height_m: float = 0.10
+    max_speed_m_s: float = 20.0
+
+    def __post_init__(self):
+        positive = (
+            "time_step_s",
+            "solver_residual_threshold",
+            "grasp_max_force_n",
+            "tensile_limit_n",
+            "max_tcp_speed_m_s",
+            "ik_tolerance_m",
+            "shaft_radius_m",
+            "shaft_height_m",
+            "max_speed_m_s",
+        )
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SimConfig.{name} must be > 0, got {getattr(self, name)!r}.")
+        for name in ("sever_tolerance_m", "settle_s"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"SimConfig.{name} must be >= 0, got {getattr(self, name)!r}.")
+        if not isinstance(self.solver_iterations, int) or self.solver_iterations < 1:
+            raise ValueError(
+                "SimConfig.solver_iterations must be an integer >= 1, "
+                f"got {self.solver_iterations!r}."
+            )

@@ -1,0 +1,260 @@
+"""Executing a plan: grasp the rope, track the free gripper's waypoints by IK, sever if pulled.
+
+The root arm clamps node 0 (a fixed constraint: position and direction of the root segment);
+the free arm holds the grasp node by a point constraint. Both constraints are force-limited.
+The rope severs, as in Fig. 7 of the paper, when the grippers are pulled farther apart than
+the rope is long (plus `sever_tolerance_m`) or when the free grasp's force exceeds the
+rope's `tensile_limit_n`: the free grasp lets go and the arm stops.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+from sim.arm import Arm
+from sim.scene import Scene
+
+# Extra ticks allowed at a waypoint for the arm to catch up before it counts as unreachable.
+_CATCH_UP_TICKS = 240
+_SEGMENT_TOLERANCE_M = 1e-3
+
+
+@dataclass(frozen=True)
+class Execution:
+    """Outcome of :func:`execute`.
+
+    Attributes
+    ----------
+    status : str
+        "ok" (a severed rope is an outcome, not a failure), "unreachable" or "sim_error".
+    error : str
+        Why, when status is not "ok".
+    final_nodes : (N + 1, 3) array
+        The rope at the end.
+    gripper_distances : (steps,) array
+        Distance between the two TCPs at every tick.
+    max_executed_distance_m : float
+        The largest of them.
+    severed : bool
+        Whether the rope severed.
+    severed_frame : int
+        The waypoint being approached when it severed (-1 if it did not).
+    severed_time_s : float
+        Simulated time of severing (nan if it did not).
+    ik_max_error_m : float
+        Largest distance between a gripper's target and its TCP by FK, over all ticks.
+    steps : int
+        Physics steps simulated.
+    """
+
+    status: str
+    error: str
+    final_nodes: np.ndarray
+    gripper_distances: np.ndarray
+    max_executed_distance_m: float
+    severed: bool
+    severed_frame: int
+    severed_time_s: float
+    ik_max_error_m: float
+    steps: int
+
+
+class _Run:
+    """The mutable state of one execution; :func:`execute` turns it into an Execution."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.distances: list[float] = []
+        self.ik_error = 0.0
+        self.severed_frame = -1
+        self.severed_time = float("nan")
+        self.free_grasp: int | None = None
+
+    @property
+    def steps(self) -> int:
+        return len(self.distances)
+
+    def tick(self, frame: int) -> str | None:
+        """Step the physics once; check health and stretch. Returns an error or None."""
+        scene, config = self.scene, self.scene.config
+        scene.step()
+        root, _ = scene.root_arm.tcp_pose()
+        free, _ = scene.free_arm.tcp_pose()
+        distance = float(np.linalg.norm(free - root))
+        self.distances.append(distance)
+        nodes = scene.rope.nodes()
+        if not np.all(np.isfinite(nodes)):
+            return "rope state is not finite"
+        lengths = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+        length_error = np.abs(lengths - config.rope.segment_length_m).max()
+        if length_error > _SEGMENT_TOLERANCE_M:
+            return f"segment length off by {length_error:.4f} m"
+        if scene.rope.speeds()[0] > config.max_speed_m_s:
+            return f"rope speed above {config.max_speed_m_s} m/s"
+        if self.free_grasp is not None:
+            force = np.linalg.norm(
+                p.getConstraintState(self.free_grasp, physicsClientId=scene.client)[:3]
+            )
+            too_far = distance > config.rope.length_m + config.sever_tolerance_m
+            if too_far or force > config.tensile_limit_n:
+                p.removeConstraint(self.free_grasp, physicsClientId=scene.client)
+                self.free_grasp = None
+                self.severed_frame = frame
+                self.severed_time = self.steps * config.time_step_s
+        return None
+
+    def track(self, arm: Arm, target: np.ndarray, yaw: float) -> float:
+        """Move `arm` one tick towards (target, yaw) within its joint speed limits; FK error."""
+        solution = arm.solve(target, yaw)
+        current = arm.joint_positions()
+        limit = arm.max_velocity * self.scene.config.time_step_s
+        arm.set_joints(current + np.clip(solution.joints - current, -limit, limit))
+        error = float(np.linalg.norm(arm.tcp_pose()[0] - target))
+        self.ik_error = max(self.ik_error, error)
+        return error
+
+
+def execute(
+    scene: Scene,
+    nodes: np.ndarray,
+    root_pose: tuple[float, float, float],
+    grasp_index: int,
+    waypoints: np.ndarray,
+    yaws: np.ndarray | None = None,
+    shaft_xy: tuple[float, float] | None = None,
+) -> Execution:
+    """Run one plan from a fresh build of `scene`.
+
+    Parameters
+    ----------
+    nodes : (N + 1, 2) array
+        The test rope on the table, root first.
+    root_pose : (x, y, theta0)
+        Where the root lies and heads; the arms' fixture is placed from it.
+    grasp_index : int
+        The node the free arm grasps.
+    waypoints : (T, 2) or (T, 3) array
+        The free gripper's positions; planar ones move at the rope's height.
+    yaws : (T,) array, optional
+        The free gripper's yaw about the vertical at each waypoint (default: that of the
+        rope's segment at the grasp node, held).
+    """
+    config = scene.config
+    scene.build(nodes, root_pose, shaft_xy)
+    rope = scene.rope
+    height = config.rope.radius_m
+    waypoints = np.asarray(waypoints, dtype=float)
+    if waypoints.shape[1] == 2:
+        waypoints = np.column_stack([waypoints, np.full(len(waypoints), height)])
+    settle_ticks = int(round(config.settle_s / config.time_step_s))
+    for _ in range(settle_ticks):  # the rope comes to rest on the table before it is grasped
+        scene.step()
+    start = rope.nodes()
+    if yaws is None:
+        segment = (
+            start[min(grasp_index, len(start) - 2) + 1] - start[min(grasp_index, len(start) - 2)]
+        )
+        yaws = np.full(len(waypoints), np.arctan2(segment[1], segment[0]))
+    run = _Run(scene)
+
+    def outcome(status: str, error: str = "") -> Execution:
+        distances = np.asarray(run.distances)
+        return Execution(
+            status=status,
+            error=error,
+            final_nodes=rope.nodes(),
+            gripper_distances=distances,
+            max_executed_distance_m=float(distances.max()) if len(distances) else 0.0,
+            severed=run.severed_frame >= 0,
+            severed_frame=run.severed_frame,
+            severed_time_s=run.severed_time,
+            ik_max_error_m=run.ik_error,
+            steps=run.steps,
+        )
+
+    grips = [
+        (scene.root_arm, start[0], root_pose[2]),
+        (scene.free_arm, start[grasp_index], yaws[0]),
+    ]
+    for arm, position, yaw in grips:
+        solution = arm.solve(position, yaw)
+        arm.set_joints(solution.joints)
+        run.ik_error = max(run.ik_error, solution.error_m)
+        if solution.error_m > config.ik_tolerance_m:
+            return outcome(
+                "unreachable",
+                f"grasp at {np.round(position, 3)} missed by {solution.error_m:.4f} m",
+            )
+    _grasp(scene, scene.root_arm, 0, fixed=True)
+    run.free_grasp = _grasp(scene, scene.free_arm, grasp_index, fixed=False)
+    step_length = config.max_tcp_speed_m_s * config.time_step_s
+    root_target = scene.root_arm.tcp_pose()[0]
+    current = scene.free_arm.tcp_pose()[0]
+    current_yaw = yaws[0]
+    for _ in range(settle_ticks):
+        if error := run.tick(0):
+            return outcome("sim_error", error)
+    for frame, (target, yaw) in enumerate(zip(waypoints, yaws, strict=True)):
+        if run.severed_frame >= 0:
+            break
+        ticks = max(1, int(np.ceil(np.linalg.norm(target - current) / step_length)))
+        turn = np.angle(np.exp(1j * (yaw - current_yaw)))
+        for k in range(1, ticks + 1 + _CATCH_UP_TICKS):
+            fraction = min(k / ticks, 1.0)
+            run.track(scene.root_arm, root_target, root_pose[2])
+            error = run.track(
+                scene.free_arm,
+                current + fraction * (target - current),
+                current_yaw + fraction * turn,
+            )
+            if message := run.tick(frame):
+                return outcome("sim_error", message)
+            if run.severed_frame >= 0 or (k >= ticks and error <= config.ik_tolerance_m):
+                break
+        else:
+            return outcome(
+                "unreachable", f"waypoint {frame} at {np.round(target, 3)} missed by {error:.4f} m"
+            )
+        current, current_yaw = target, current_yaw + turn
+    for _ in range(settle_ticks):
+        if message := run.tick(len(waypoints) - 1):
+            return outcome("sim_error", message)
+    return outcome("ok")
+
+
+def _grasp(scene: Scene, arm: Arm, node: int, fixed: bool) -> int:
+    """Constrain `arm`'s TCP to rope `node` where they are now; returns the constraint id."""
+    client, rope = scene.client, scene.rope
+    segments = rope.config.segments
+    half = rope.config.segment_length_m / 2
+    # Node k starts segment k (link k - 1; the base for k = 0); the last node ends the last one.
+    link = min(node, segments - 1) - 1
+    offset = [half if node == segments else -half, 0.0, 0.0]
+    if link < 0:
+        com_orientation = p.getBasePositionAndOrientation(rope.body, physicsClientId=client)[1]
+    else:
+        com_orientation = p.getLinkState(rope.body, link, physicsClientId=client)[1]
+    tcp_orientation = p.getLinkState(
+        arm.body, arm.tcp, computeForwardKinematics=True, physicsClientId=client
+    )[5]
+    relative = p.multiplyTransforms(
+        [0, 0, 0], p.invertTransform([0, 0, 0], com_orientation)[1], [0, 0, 0], tcp_orientation
+    )[1]
+    constraint = p.createConstraint(
+        arm.body,
+        arm.tcp,
+        rope.body,
+        link,
+        p.JOINT_FIXED if fixed else p.JOINT_POINT2POINT,
+        [0, 0, 0],
+        parentFramePosition=[0, 0, 0],
+        childFramePosition=offset,
+        parentFrameOrientation=[0, 0, 0, 1],
+        childFrameOrientation=relative,
+        physicsClientId=client,
+    )
+    p.changeConstraint(constraint, maxForce=scene.config.grasp_max_force_n, physicsClientId=client)
+    return constraint

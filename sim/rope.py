@@ -1,0 +1,247 @@
+"""The paper's rope: rigid segments on spherical joints, one PyBullet multibody chain.
+
+Reduced coordinates keep every segment its exact length, as the paper's inextensible rope.
+Segment k has its link frame at node k with its x axis along the segment; node N is the far end
+of the last segment. PyBullet's hidden spherical-joint motors are replaced by weak velocity
+motors (`bending_friction_nm`, 0 turns them off), which also act as bending resistance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+from scipy.spatial.transform import Rotation
+
+from tsmrpm.rotations import frames_along
+
+
+@dataclass(frozen=True)
+class RopeConfig:
+    """Physical settings of the rope (SI units).
+
+    Attributes
+    ----------
+    segments : int
+        Number of rigid segments (the paper: 20).
+    segment_length_m : float
+        Length of each segment (the paper: 2 cm).
+    radius_m : float
+        Radius of the segments' cylinders.
+    segment_mass_kg : float
+        Mass of each segment (about 1.4 g: a 5 mm radius cord of density ~1100 kg/m^3).
+    joint_damping : float
+        PyBullet joint damping of every spherical joint. It acts on gram-scale segments of
+        ~5e-8 kg m^2: values near 0.5 make the explicit damping unstable and the rope explodes.
+    bending_friction_nm : float
+        Maximum torque of the velocity motor on every joint (bending resistance).
+    lateral_friction : float
+        Coulomb friction coefficient against the table.
+    rolling_friction, spinning_friction : float
+        Without them the segments roll about their own axes (the spherical joints allow the
+        twist) and a rope left on the table creeps by centimetres; 1e-3 holds it within 0.1 mm.
+    shape : str
+        "cylinder" (the paper's) or "capsule".
+    """
+
+    segments: int = 20
+    segment_length_m: float = 0.02
+    radius_m: float = 0.005
+    segment_mass_kg: float = 0.0014
+    joint_damping: float = 1e-4
+    bending_friction_nm: float = 1e-4
+    lateral_friction: float = 0.5
+    rolling_friction: float = 1e-3
+    spinning_friction: float = 1e-3
+    linear_damping: float = 0.04
+    angular_damping: float = 0.04
+    inertia_scale: float = 100.0
+    shape: str = "cylinder"
+
+    def __post_init__(self):
+        if not isinstance(self.segments, int) or self.segments < 2:
+            raise ValueError(f"RopeConfig.segments must be an integer >= 2, got {self.segments!r}.")
+        for name in ("segment_length_m", "radius_m", "segment_mass_kg"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"RopeConfig.{name} must be > 0, got {getattr(self, name)!r}.")
+        for name in (
+            "joint_damping",
+            "bending_friction_nm",
+            "lateral_friction",
+            "rolling_friction",
+            "spinning_friction",
+            "linear_damping",
+            "angular_damping",
+        ):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"RopeConfig.{name} must be >= 0, got {getattr(self, name)!r}.")
+        if self.shape not in ("cylinder", "capsule"):
+            raise ValueError(
+                f"RopeConfig.shape must be 'cylinder' or 'capsule', got {self.shape!r}."
+            )
+
+    @property
+    def length_m(self) -> float:
+        """Total rope length."""
+        return self.segments * self.segment_length_m
+
+
+class Rope:
+    """A rope body in one PyBullet client; build it with :meth:`Rope.create`."""
+
+    def __init__(self, client: int, body: int, config: RopeConfig):
+        self.client = client
+        self.body = body
+        self.config = config
+
+    @classmethod
+    def create(cls, client: int, config: RopeConfig = RopeConfig()) -> Rope:
+        """Add a straight rope along +x at the origin to `client`."""
+        length, radius = config.segment_length_m, config.radius_m
+        along_x = p.getQuaternionFromEuler([0.0, np.pi / 2, 0.0])
+        geometry = p.GEOM_CYLINDER if config.shape == "cylinder" else p.GEOM_CAPSULE
+        # A capsule's caps stick out by one radius at each end; shorten its cylinder to match.
+        height = length if config.shape == "cylinder" else max(length - 2 * radius, 1e-4)
+        collision = p.createCollisionShape(
+            geometry,
+            radius=radius,
+            height=height,
+            collisionFramePosition=[length / 2, 0, 0],
+            collisionFrameOrientation=along_x,
+            physicsClientId=client,
+        )
+        visual = p.createVisualShape(
+            geometry,
+            radius=radius,
+            length=height,
+            visualFramePosition=[length / 2, 0, 0],
+            visualFrameOrientation=along_x,
+            rgbaColor=[0.85, 0.1, 0.1, 1.0],
+            physicsClientId=client,
+        )
+        links = config.segments - 1
+        body = p.createMultiBody(
+            baseMass=config.segment_mass_kg,
+            baseCollisionShapeIndex=collision,
+            baseVisualShapeIndex=visual,
+            basePosition=[0, 0, radius],
+            baseInertialFramePosition=[length / 2, 0, 0],
+            linkMasses=[config.segment_mass_kg] * links,
+            linkCollisionShapeIndices=[collision] * links,
+            linkVisualShapeIndices=[visual] * links,
+            linkPositions=[[length, 0, 0]] * links,
+            linkOrientations=[[0, 0, 0, 1]] * links,
+            linkInertialFramePositions=[[length / 2, 0, 0]] * links,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * links,
+            linkParentIndices=list(range(links)),
+            linkJointTypes=[p.JOINT_SPHERICAL] * links,
+            linkJointAxis=[[0, 0, 1]] * links,
+            physicsClientId=client,
+        )
+        rope = cls(client, body, config)
+        rope._set_dynamics()
+        return rope
+
+    def _set_dynamics(self) -> None:
+        config = self.config
+        mass, length, radius = config.segment_mass_kg, config.segment_length_m, config.radius_m
+        transverse = mass * (3 * radius**2 + length**2) / 12
+        inertia = [transverse * config.inertia_scale] * 3
+        for link in range(-1, config.segments - 1):
+            p.changeDynamics(
+                self.body, link, localInertiaDiagonal=inertia, physicsClientId=self.client
+            )
+            p.changeDynamics(
+                self.body,
+                link,
+                lateralFriction=config.lateral_friction,
+                rollingFriction=config.rolling_friction,
+                spinningFriction=config.spinning_friction,
+                jointDamping=config.joint_damping,
+                linearDamping=config.linear_damping,
+                angularDamping=config.angular_damping,
+                physicsClientId=self.client,
+            )
+        self.release_motors()
+
+    def release_motors(self) -> None:
+        """Replace the hidden position motors by weak velocity motors (bending resistance)."""
+        force = [self.config.bending_friction_nm] * 3
+        for joint in range(self.config.segments - 1):
+            p.setJointMotorControlMultiDof(
+                self.body,
+                joint,
+                p.POSITION_CONTROL,
+                targetPosition=[0, 0, 0, 1],
+                targetVelocity=[0, 0, 0],
+                positionGain=0,
+                velocityGain=1,
+                force=force,
+                physicsClientId=self.client,
+            )
+
+    def place(self, nodes: np.ndarray, height_m: float | None = None) -> None:
+        """Put the rope at rest on the polyline `nodes`, (segments + 1, 2) on the table at
+        `height_m` (default: its radius, so it lies on a table at z = 0) or (segments + 1, 3).
+
+        The segment directions are taken from the polyline; its segment lengths must match.
+        """
+        nodes = np.asarray(nodes, dtype=float)
+        expected = self.config.segments + 1
+        if nodes.ndim != 2 or nodes.shape[0] != expected or nodes.shape[1] not in (2, 3):
+            raise ValueError(
+                f"Expected `nodes` to have shape ({expected}, 2) or ({expected}, 3), "
+                f"got {nodes.shape}."
+            )
+        if nodes.shape[1] == 2:
+            height = self.config.radius_m if height_m is None else height_m
+            nodes = np.column_stack([nodes, np.full(len(nodes), height)])
+        steps = np.diff(nodes, axis=0)
+        lengths = np.linalg.norm(steps, axis=1)
+        if not np.allclose(lengths, self.config.segment_length_m, atol=1e-6):
+            raise ValueError(
+                f"Expected `nodes` spaced by {self.config.segment_length_m} m, got segment "
+                f"lengths from {lengths.min():.6f} to {lengths.max():.6f} m."
+            )
+        frames = frames_along(steps / lengths[:, None])  # (segments, 3, 3), x along a segment
+        rotations = Rotation.from_matrix(frames)
+        com = nodes[0] + frames[0][:, 0] * self.config.segment_length_m / 2
+        p.resetBasePositionAndOrientation(
+            self.body, com, rotations[0].as_quat(), physicsClientId=self.client
+        )
+        p.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        relative = (rotations[:-1].inv() * rotations[1:]).as_quat()
+        for joint, quaternion in enumerate(relative):
+            p.resetJointStateMultiDof(
+                self.body, joint, quaternion, targetVelocity=[0, 0, 0], physicsClientId=self.client
+            )
+
+    def nodes(self) -> np.ndarray:
+        """The segment end points, (segments + 1, 3), root first."""
+        client, length = self.client, self.config.segment_length_m
+        com, orientation = p.getBasePositionAndOrientation(self.body, physicsClientId=client)
+        base_axis = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)[:, 0]
+        states = p.getLinkStates(
+            self.body,
+            list(range(self.config.segments - 1)),
+            computeForwardKinematics=True,
+            physicsClientId=client,
+        )
+        frames = [np.asarray(state[4]) for state in states]
+        last_axis = np.asarray(p.getMatrixFromQuaternion(states[-1][5])).reshape(3, 3)[:, 0]
+        root = np.asarray(com) - base_axis * length / 2
+        return np.vstack([root, *frames, frames[-1] + last_axis * length])
+
+    def speeds(self) -> tuple[float, float]:
+        """The largest linear and angular speed of any segment (m/s, rad/s)."""
+        linear, angular = p.getBaseVelocity(self.body, physicsClientId=self.client)
+        states = p.getLinkStates(
+            self.body,
+            list(range(self.config.segments - 1)),
+            computeLinkVelocity=True,
+            physicsClientId=self.client,
+        )
+        linear_speeds = [np.linalg.norm(linear)] + [np.linalg.norm(s[6]) for s in states]
+        angular_speeds = [np.linalg.norm(angular)] + [np.linalg.norm(s[7]) for s in states]
+        return float(max(linear_speeds)), float(max(angular_speeds))
