@@ -49,7 +49,7 @@ class SimConfig:
     solver_residual_threshold: float = 1e-4
     rope: RopeConfig = field(default_factory=RopeConfig)
     root_arm_base: tuple[float, float, float] = (-0.45, -0.10, 0.0)
-    free_arm_base: tuple[float, float, float] = (0.10, 0.75, -1.5707963267948966)
+    free_arm_base: tuple[float, float, float] = (0.0, 0.60, -1.5707963267948966)
     grasp_max_force_n: float = 20.0
     tensile_limit_n: float = 10.0
     sever_tolerance_m: float = 0.005

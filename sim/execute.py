@@ -38,6 +38,8 @@ class Execution:
         Distance between the two TCPs at every tick.
     max_executed_distance_m : float
         The largest of them.
+    overstretched : bool
+        Whether it exceeded the rope's length (the paper's criterion, as executed).
     severed : bool
         Whether the rope severed.
     severed_frame : int
@@ -55,6 +57,7 @@ class Execution:
     final_nodes: np.ndarray
     gripper_distances: np.ndarray
     max_executed_distance_m: float
+    overstretched: bool
     severed: bool
     severed_frame: int
     severed_time_s: float
@@ -162,12 +165,14 @@ def execute(
 
     def outcome(status: str, error: str = "") -> Execution:
         distances = np.asarray(run.distances)
+        max_distance = float(distances.max()) if len(distances) else 0.0
         return Execution(
             status=status,
             error=error,
             final_nodes=rope.nodes(),
             gripper_distances=distances,
-            max_executed_distance_m=float(distances.max()) if len(distances) else 0.0,
+            max_executed_distance_m=max_distance,
+            overstretched=max_distance > config.rope.length_m,
             severed=run.severed_frame >= 0,
             severed_frame=run.severed_frame,
             severed_time_s=run.severed_time,

@@ -41,6 +41,14 @@ class RopeConfig:
     rolling_friction, spinning_friction : float
         Without them the segments roll about their own axes (the spherical joints allow the
         twist) and a rope left on the table creeps by centimetres; 1e-3 holds it within 0.1 mm.
+    linear_damping, angular_damping : float
+        PyBullet's velocity damping of each segment (its defaults).
+    inertia_scale : float
+        Each segment gets the isotropic rotational inertia m (3 r^2 + L^2) / 12 times this.
+        A solid 2 cm x 5 mm cylinder of 1.4 g has about 2e-8 kg m^2 about its axis, and the
+        twist of such links on spherical joints makes the grasped chain diverge within a
+        tenth of a second when dragged at 0.1 m/s; 100 keeps it stable up to being pulled taut.
+        The rope moves quasi-statically on the table, where rotational inertia barely matters.
     shape : str
         "cylinder" (the paper's) or "capsule".
     """
@@ -62,7 +70,7 @@ class RopeConfig:
     def __post_init__(self):
         if not isinstance(self.segments, int) or self.segments < 2:
             raise ValueError(f"RopeConfig.segments must be an integer >= 2, got {self.segments!r}.")
-        for name in ("segment_length_m", "radius_m", "segment_mass_kg"):
+        for name in ("segment_length_m", "radius_m", "segment_mass_kg", "inertia_scale"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"RopeConfig.{name} must be > 0, got {getattr(self, name)!r}.")
         for name in (
