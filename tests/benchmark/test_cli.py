@@ -33,3 +33,15 @@ def test_registration_quality_writes_rows_and_a_summary(tmp_path, capsys):
 def test_bad_every_is_refused(capsys):
     assert main(["registration-quality", "--every", "0"]) == 2
     assert "--every" in capsys.readouterr().err
+
+
+def test_perf_prints_medians_with_their_baselines(capsys):
+    assert main(["perf", "--states", "2", "--trials", "1"]) == 0
+    out = capsys.readouterr().out
+    for name in (
+        "registration_default_s",
+        "default_over_plain",
+        "step_ms_tracking",
+        "wall_s_per_simulated_s",
+    ):
+        assert name in out

@@ -1,0 +1,76 @@
+"""Which waypoints of the grid's plans the free arm can reach, with the gripper pointing down.
+
+The plans come from the straightening demonstration (the equal-sided L opened at its corner
+until straight, free end held). The arms stand on a fixture placed at each trial's root pose,
+so a waypoint's reachability depends only on where it lies relative to the root.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from benchmark.grid import TRAINING_STATE, RopeState, StateGrid
+from sim.arm import HOME
+from sim.config import SimConfig
+from sim.scene import Scene, root_frame
+from tsmrpm import stretch_check, tps_transfer, tsm_transfer
+
+
+def straightening_demo(frames: int = 6) -> np.ndarray:
+    """Training rope frames (frames, 21, 2): the corner opens from 90 to 180 degrees."""
+    corner = TRAINING_STATE.theta_c_deg
+    return np.stack(
+        [
+            RopeState(
+                0.0, 0.0, 0.0, TRAINING_STATE.l0_m, corner + (180.0 - corner) * t / (frames - 1)
+            ).nodes()
+            for t in range(frames)
+        ]
+    )
+
+
+def plan_waypoints(state: RopeState, method: str, demo: np.ndarray) -> np.ndarray:
+    """The free gripper's planar waypoints (T, 2) for one test state.
+
+    TPS-RPM waypoints are cut after the first one that overstretches the rope: the rope
+    severs there and the arm stops.
+    """
+    nodes = state.nodes()
+    if method == "tsm-rpm":
+        return tsm_transfer(demo, nodes, demo.shape[1] - 1).positions
+    positions = tps_transfer(demo[0], nodes, demo[:, -1]).positions
+    length = np.linalg.norm(np.diff(nodes, axis=0), axis=1).sum()
+    over = np.flatnonzero(stretch_check(nodes[0], positions, length).distances > length)
+    return positions if len(over) == 0 else positions[: over[0] + 1]
+
+
+def measure(
+    grid: StateGrid, method: str, every: int = 1, config: SimConfig = SimConfig()
+) -> pd.DataFrame:
+    """One row per waypoint of every `every`-th state's plan: reachable or not, IK error."""
+    demo = straightening_demo()
+    rows = []
+    with Scene(config) as scene:
+        scene.build(TRAINING_STATE.nodes(), (0.0, 0.0, 0.0))
+        arm = scene.free_arm
+        for trial_id in range(0, len(grid), every):
+            state = grid.state(trial_id)
+            pose = (state.p0_x_m, state.p0_y_m, np.radians(state.theta0_deg))
+            origin, rotation = root_frame(pose)
+            for index, waypoint in enumerate(plan_waypoints(state, method, demo)):
+                local = rotation.T @ (waypoint - origin)  # the fixture frame of this trial
+                arm.set_joints(HOME)
+                solution = arm.solve(np.r_[local, config.rope.radius_m], 0.0)
+                rows.append(
+                    {
+                        "trial_id": trial_id,
+                        "method": method,
+                        "waypoint": index,
+                        "x_root_m": local[0],
+                        "y_root_m": local[1],
+                        "ik_error_m": solution.error_m,
+                        "reachable": solution.error_m <= config.ik_tolerance_m,
+                    }
+                )
+    return pd.DataFrame(rows)

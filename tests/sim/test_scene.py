@@ -1,0 +1,57 @@
+import numpy as np
+import pybullet as p
+import pytest
+
+from benchmark.grid import RopeState
+from sim.config import SimConfig
+from sim.scene import Scene
+
+
+def test_the_whole_scene_loads_and_steps_for_1_s_without_nan_or_warnings(capfd):
+    state = RopeState(0.1, 0.0, 15.0, 0.18, 105.0)
+    with Scene() as scene:
+        capfd.readouterr()
+        scene.build(state.nodes(), (0.1, 0.0, np.radians(15.0)), shaft_xy=(0.3, 0.25))
+        for _ in range(int(1.0 / scene.config.time_step_s)):
+            scene.step()
+        bodies = [
+            p.getBodyUniqueId(i, physicsClientId=scene.client)
+            for i in range(p.getNumBodies(physicsClientId=scene.client))
+        ]
+        for body in bodies:
+            position, orientation = p.getBasePositionAndOrientation(
+                body, physicsClientId=scene.client
+            )
+            assert np.all(np.isfinite(position)) and np.all(np.isfinite(orientation))
+        assert np.all(np.isfinite(scene.rope.nodes()))
+        assert len(bodies) == 5  # table, two arms, shaft, rope
+    printed = capfd.readouterr()
+    assert "warning" not in (printed.out + printed.err).lower()
+
+
+def test_arms_stand_on_the_fixture_placed_at_the_root_pose():
+    config = SimConfig()
+    with Scene(config) as scene:
+        for pose in [(0.0, 0.0, 0.0), (0.2, -0.1, np.radians(45.0))]:
+            scene.build(RopeState(pose[0], pose[1], np.degrees(pose[2]), 0.2, 90.0).nodes(), pose)
+            base, _ = p.getBasePositionAndOrientation(
+                scene.free_arm.body, physicsClientId=scene.client
+            )
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            x, y, _ = config.free_arm_base
+            assert base[0] == pytest.approx(pose[0] + c * x - s * y, abs=0.02)
+            assert base[1] == pytest.approx(pose[1] + s * x + c * y, abs=0.02)
+
+
+@pytest.mark.parametrize(
+    ("settings", "field"),
+    [
+        ({"time_step_s": 0.0}, "time_step_s"),
+        ({"solver_iterations": 0}, "solver_iterations"),
+        ({"tensile_limit_n": -1.0}, "tensile_limit_n"),
+        ({"settle_s": -0.1}, "settle_s"),
+    ],
+)
+def test_sim_config_rejects_bad_values(settings, field):
+    with pytest.raises(ValueError, match=rf"SimConfig\.{field}"):
+        SimConfig(**settings)
