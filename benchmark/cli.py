@@ -26,7 +26,7 @@ def _registration_quality(args: argparse.Namespace) -> int:
 
 def _reachability(args: argparse.Namespace) -> int:
     from benchmark.grid import StateGrid
-    from benchmark.reachability import measure
+    from benchmark.reachability import measure, workspace_coverage
 
     # TSM-RPM plans relative to the root depend on the rope's shape only (L0, theta_c).
     grid = PAPER_GRID if args.method == "tps-rpm" else StateGrid((0.0,), (0.0,), (0.0,))
@@ -39,6 +39,13 @@ def _reachability(args: argparse.Namespace) -> int:
         f"{args.method}: {rows['reachable'].mean():.4f} of {len(rows)} waypoints reachable; "
         f"every waypoint reachable in {states.mean():.4f} of {len(states)} states; "
         f"median IK error {rows['ik_error_m'].median():.2e} m; wrote {path}"
+    )
+    disc = workspace_coverage()
+    band = disc[disc["y_root_m"] >= -0.1 - 1e-9]
+    print(
+        f"workspace: {disc['reachable'].mean():.4f} of {len(disc)} points of a 5 cm grid within "
+        f"40.5 cm of the root reachable; {band['reachable'].mean():.4f} of the {len(band)} "
+        "with y >= -10 cm (root frame)"
     )
     return 0
 

@@ -74,3 +74,26 @@ def measure(
                     }
                 )
     return pd.DataFrame(rows)
+
+
+def workspace_coverage(
+    spacing_m: float = 0.05, radius_m: float = 0.405, config: SimConfig = SimConfig()
+) -> pd.DataFrame:
+    """Reachability of a square grid of points within `radius_m` of the root, at rope height,
+    in the root's frame: one row per point."""
+    axis = np.arange(-radius_m, radius_m + 1e-9, spacing_m)
+    points = [(x, y) for x in axis for y in axis if np.hypot(x, y) <= radius_m + 1e-9]
+    rows = []
+    with Scene(config) as scene:
+        scene.build(TRAINING_STATE.nodes(), (0.0, 0.0, 0.0))
+        for x, y in points:
+            scene.free_arm.set_joints(HOME)
+            solution = scene.free_arm.solve(np.array([x, y, config.rope.radius_m]), 0.0)
+            rows.append(
+                {
+                    "x_root_m": x,
+                    "y_root_m": y,
+                    "reachable": solution.error_m <= config.ik_tolerance_m,
+                }
+            )
+    return pd.DataFrame(rows)
