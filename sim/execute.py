@@ -146,10 +146,23 @@ def execute(
         rope's segment at the grasp node, held).
     """
     config = scene.config
+    waypoints = np.asarray(waypoints, dtype=float)
+    if waypoints.ndim != 2 or waypoints.shape[1] not in (2, 3) or len(waypoints) < 1:
+        raise ValueError(
+            f"Expected `waypoints` to have shape (T, 2) or (T, 3), got {waypoints.shape}."
+        )
+    if not np.all(np.isfinite(waypoints)):
+        raise ValueError("Expected `waypoints` to contain only finite values.")
+    if yaws is not None and np.shape(yaws) != (len(waypoints),):
+        raise ValueError(
+            f"Expected `yaws` to have shape ({len(waypoints)},), got {np.shape(yaws)}."
+        )
+    segments = config.rope.segments
+    if not 0 < grasp_index <= segments:
+        raise ValueError(f"Expected `grasp_index` in [1, {segments}], got {grasp_index}.")
     scene.build(nodes, root_pose, shaft_xy)
     rope = scene.rope
     height = config.rope.radius_m
-    waypoints = np.asarray(waypoints, dtype=float)
     if waypoints.shape[1] == 2:
         waypoints = np.column_stack([waypoints, np.full(len(waypoints), height)])
     settle_ticks = int(round(config.settle_s / config.time_step_s))

@@ -107,3 +107,26 @@ def test_the_same_trial_is_bit_identical_twice_in_one_process_and_in_a_fresh_one
     assert first.final_nodes.tobytes() == second.final_nodes.tobytes()
     assert first.gripper_distances.tobytes() == second.gripper_distances.tobytes()
     assert fresh == [first.final_nodes.tobytes().hex(), first.gripper_distances.tobytes().hex()]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"waypoints": np.zeros((3, 4))}, "`waypoints` to have shape"),
+        ({"waypoints": np.full((2, 2), np.nan)}, "`waypoints` to contain only finite"),
+        ({"yaws": np.zeros(5)}, r"`yaws` to have shape \(2,\)"),
+        ({"grasp_index": 0}, r"`grasp_index` in \[1, 20\]"),
+        ({"nodes": np.zeros((20, 2))}, "`nodes` to have shape"),
+    ],
+)
+def test_bad_input_raises_value_error(scene, kwargs, message):
+    nodes = TRAINING.nodes()
+    arguments = {
+        "nodes": nodes,
+        "root_pose": (0.0, 0.0, 0.0),
+        "grasp_index": 20,
+        "waypoints": nodes[[20, 20]],
+        **kwargs,
+    }
+    with pytest.raises(ValueError, match=message):
+        execute(scene, **arguments)
