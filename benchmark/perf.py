@@ -45,9 +45,9 @@ def registration_times(states: int = 20) -> dict:
 
 def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> dict:
     """Milliseconds per step executing TSM-RPM plans (both arms tracking by IK every tick),
-    against stepping the same scene with the arms idle."""
+    against stepping the same scene with the arms idle; and the cost of a rebuild."""
     demo = np.stack([RopeState(0, 0, 0, 0.2, 90.0 + 18.0 * t).nodes() for t in range(6)])
-    per_step, idle_per_step = [], []
+    per_step, idle_per_step, rebuild = [], [], []
     with Scene(config) as scene:
         for trial in range(trials):
             state = PAPER_GRID.state(1000 * trial + 123)
@@ -57,7 +57,9 @@ def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> di
             started = time.perf_counter()
             result = execute(scene, nodes, root_pose, 20, plan)
             per_step.append((time.perf_counter() - started) / max(result.steps, 1))
+            started = time.perf_counter()
             scene.build(nodes, root_pose)
+            rebuild.append(time.perf_counter() - started)
             steps = result.steps
             started = time.perf_counter()
             for _ in range(steps):
@@ -69,5 +71,6 @@ def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> di
         "step_ms_tracking": step_ms,
         "step_ms_idle": idle_ms,
         "tracking_over_idle": step_ms / idle_ms,
-        "wall_s_per_simulated_s": step_ms / 1e3 / config.time_step_s,
+        "wall_s_per_simulated_s": step_ms / 1e3 * (1.0 / config.time_step_s),
+        "rebuild_ms": 1e3 * float(np.median(rebuild)),
     }
