@@ -66,7 +66,7 @@ class Execution:
 
 
 class _Run:
-    """The mutable state of one execution; :func:`execute` turns it into an Execution."""
+    """The mutable state of one execution in a freshly built scene."""
 
     def __init__(self, scene: Scene):
         self.scene = scene
@@ -75,10 +75,82 @@ class _Run:
         self.severed_frame = -1
         self.severed_time = float("nan")
         self.free_grasp: int | None = None
+        self.settle_ticks = int(round(scene.config.settle_s / scene.config.time_step_s))
 
     @property
     def steps(self) -> int:
         return len(self.distances)
+
+    def result(self, status: str, error: str = "") -> Execution:
+        distances = np.asarray(self.distances)
+        max_distance = float(distances.max()) if len(distances) else 0.0
+        return Execution(
+            status=status,
+            error=error,
+            final_nodes=self.scene.rope.nodes(),
+            gripper_distances=distances,
+            max_executed_distance_m=max_distance,
+            overstretched=max_distance > self.scene.config.rope.length_m,
+            severed=self.severed_frame >= 0,
+            severed_frame=self.severed_frame,
+            severed_time_s=self.severed_time,
+            ik_max_error_m=self.ik_error,
+            steps=self.steps,
+        )
+
+    def grasp(self, nodes: np.ndarray, grasp_index: int, root_yaw: float, free_yaw: float):
+        """Bring both TCPs onto their nodes and grasp; an error message if one is out of reach."""
+        scene = self.scene
+        grips = [
+            (scene.root_arm, nodes[0], root_yaw),
+            (scene.free_arm, nodes[grasp_index], free_yaw),
+        ]
+        for arm, position, yaw in grips:
+            solution = arm.solve(position, yaw)
+            arm.set_joints(solution.joints)
+            self.ik_error = max(self.ik_error, solution.error_m)
+            if solution.error_m > scene.config.ik_tolerance_m:
+                return f"grasp at {np.round(position, 3)} missed by {solution.error_m:.4f} m"
+        _grasp(scene, scene.root_arm, 0, fixed=True)
+        self.free_grasp = _grasp(scene, scene.free_arm, grasp_index, fixed=False)
+        return None
+
+    def follow(self, waypoints: np.ndarray, yaws: np.ndarray, root_yaw: float) -> Execution:
+        """Settle, move the free TCP through the waypoints, settle; the outcome."""
+        scene, config = self.scene, self.scene.config
+        root_target = scene.root_arm.tcp_pose()[0]
+        current, current_yaw = scene.free_arm.tcp_pose()[0], yaws[0]
+        step_length = config.max_tcp_speed_m_s * config.time_step_s
+        for _ in range(self.settle_ticks):
+            if message := self.tick(0):
+                return self.result("sim_error", message)
+        for frame, (target, yaw) in enumerate(zip(waypoints, yaws, strict=True)):
+            if self.severed_frame >= 0:
+                break  # the outcome is decided; the arm stops
+            ticks = max(1, int(np.ceil(np.linalg.norm(target - current) / step_length)))
+            turn = np.angle(np.exp(1j * (yaw - current_yaw)))
+            for k in range(1, ticks + 1 + _CATCH_UP_TICKS):
+                fraction = min(k / ticks, 1.0)
+                self.track(scene.root_arm, root_target, root_yaw)
+                error = self.track(
+                    scene.free_arm,
+                    current + fraction * (target - current),
+                    current_yaw + fraction * turn,
+                )
+                if message := self.tick(frame):
+                    return self.result("sim_error", message)
+                if self.severed_frame >= 0 or (k >= ticks and error <= config.ik_tolerance_m):
+                    break
+            else:
+                return self.result(
+                    "unreachable",
+                    f"waypoint {frame} at {np.round(target, 3)} missed by {error:.4f} m",
+                )
+            current, current_yaw = target, current_yaw + turn
+        for _ in range(self.settle_ticks):
+            if message := self.tick(len(waypoints) - 1):
+                return self.result("sim_error", message)
+        return self.result("ok")
 
     def tick(self, frame: int) -> str | None:
         """Step the physics once; check health and stretch. Returns an error or None."""
@@ -138,14 +210,33 @@ def execute(
     root_pose : (x, y, theta0)
         Where the root lies and heads; the arms' fixture is placed from it.
     grasp_index : int
-        The node the free arm grasps.
+        The node the free arm grasps, 1 <= grasp_index <= N.
     waypoints : (T, 2) or (T, 3) array
         The free gripper's positions; planar ones move at the rope's height.
     yaws : (T,) array, optional
         The free gripper's yaw about the vertical at each waypoint (default: that of the
         rope's segment at the grasp node, held).
+    shaft_xy : (x, y), optional
+        Where to stand the shaft.
     """
-    config = scene.config
+    waypoints = _checked_waypoints(waypoints, yaws, grasp_index, scene.config.rope.segments)
+    scene.build(nodes, root_pose, shaft_xy)
+    run = _Run(scene)
+    for _ in range(run.settle_ticks):  # the rope comes to rest on the table before the grasp
+        scene.step()
+    start = scene.rope.nodes()
+    if waypoints.shape[1] == 2:
+        waypoints = np.column_stack([waypoints, np.full(len(waypoints), start[0, 2])])
+    if yaws is None:
+        segment = min(grasp_index, len(start) - 2)
+        step = start[segment + 1] - start[segment]
+        yaws = np.full(len(waypoints), np.arctan2(step[1], step[0]))
+    if message := run.grasp(start, grasp_index, root_pose[2], yaws[0]):
+        return run.result("unreachable", message)
+    return run.follow(waypoints, np.asarray(yaws, dtype=float), root_pose[2])
+
+
+def _checked_waypoints(waypoints, yaws, grasp_index: int, segments: int) -> np.ndarray:
     waypoints = np.asarray(waypoints, dtype=float)
     if waypoints.ndim != 2 or waypoints.shape[1] not in (2, 3) or len(waypoints) < 1:
         raise ValueError(
@@ -157,90 +248,9 @@ def execute(
         raise ValueError(
             f"Expected `yaws` to have shape ({len(waypoints)},), got {np.shape(yaws)}."
         )
-    segments = config.rope.segments
     if not 0 < grasp_index <= segments:
         raise ValueError(f"Expected `grasp_index` in [1, {segments}], got {grasp_index}.")
-    scene.build(nodes, root_pose, shaft_xy)
-    rope = scene.rope
-    height = config.rope.radius_m
-    if waypoints.shape[1] == 2:
-        waypoints = np.column_stack([waypoints, np.full(len(waypoints), height)])
-    settle_ticks = int(round(config.settle_s / config.time_step_s))
-    for _ in range(settle_ticks):  # the rope comes to rest on the table before it is grasped
-        scene.step()
-    start = rope.nodes()
-    if yaws is None:
-        segment = (
-            start[min(grasp_index, len(start) - 2) + 1] - start[min(grasp_index, len(start) - 2)]
-        )
-        yaws = np.full(len(waypoints), np.arctan2(segment[1], segment[0]))
-    run = _Run(scene)
-
-    def outcome(status: str, error: str = "") -> Execution:
-        distances = np.asarray(run.distances)
-        max_distance = float(distances.max()) if len(distances) else 0.0
-        return Execution(
-            status=status,
-            error=error,
-            final_nodes=rope.nodes(),
-            gripper_distances=distances,
-            max_executed_distance_m=max_distance,
-            overstretched=max_distance > config.rope.length_m,
-            severed=run.severed_frame >= 0,
-            severed_frame=run.severed_frame,
-            severed_time_s=run.severed_time,
-            ik_max_error_m=run.ik_error,
-            steps=run.steps,
-        )
-
-    grips = [
-        (scene.root_arm, start[0], root_pose[2]),
-        (scene.free_arm, start[grasp_index], yaws[0]),
-    ]
-    for arm, position, yaw in grips:
-        solution = arm.solve(position, yaw)
-        arm.set_joints(solution.joints)
-        run.ik_error = max(run.ik_error, solution.error_m)
-        if solution.error_m > config.ik_tolerance_m:
-            return outcome(
-                "unreachable",
-                f"grasp at {np.round(position, 3)} missed by {solution.error_m:.4f} m",
-            )
-    _grasp(scene, scene.root_arm, 0, fixed=True)
-    run.free_grasp = _grasp(scene, scene.free_arm, grasp_index, fixed=False)
-    step_length = config.max_tcp_speed_m_s * config.time_step_s
-    root_target = scene.root_arm.tcp_pose()[0]
-    current = scene.free_arm.tcp_pose()[0]
-    current_yaw = yaws[0]
-    for _ in range(settle_ticks):
-        if error := run.tick(0):
-            return outcome("sim_error", error)
-    for frame, (target, yaw) in enumerate(zip(waypoints, yaws, strict=True)):
-        if run.severed_frame >= 0:
-            break
-        ticks = max(1, int(np.ceil(np.linalg.norm(target - current) / step_length)))
-        turn = np.angle(np.exp(1j * (yaw - current_yaw)))
-        for k in range(1, ticks + 1 + _CATCH_UP_TICKS):
-            fraction = min(k / ticks, 1.0)
-            run.track(scene.root_arm, root_target, root_pose[2])
-            error = run.track(
-                scene.free_arm,
-                current + fraction * (target - current),
-                current_yaw + fraction * turn,
-            )
-            if message := run.tick(frame):
-                return outcome("sim_error", message)
-            if run.severed_frame >= 0 or (k >= ticks and error <= config.ik_tolerance_m):
-                break
-        else:
-            return outcome(
-                "unreachable", f"waypoint {frame} at {np.round(target, 3)} missed by {error:.4f} m"
-            )
-        current, current_yaw = target, current_yaw + turn
-    for _ in range(settle_ticks):
-        if message := run.tick(len(waypoints) - 1):
-            return outcome("sim_error", message)
-    return outcome("ok")
+    return waypoints
 
 
 def _grasp(scene: Scene, arm: Arm, node: int, fixed: bool) -> int:
