@@ -11,9 +11,9 @@ from benchmark.grid import PAPER_GRID
 
 
 def _registration_quality(args: argparse.Namespace) -> int:
-    from benchmark.registration_quality import VARIANTS, measure, summarize
+    from benchmark.registration_quality import measure, summarize
 
-    variants = args.variant or list(VARIANTS)
+    variants = args.variant or ["default", "root-anchored"]
     rows = measure(PAPER_GRID, variants, every=args.every, workers=args.workers)
     summary = summarize(rows)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -82,8 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     quality.add_argument(
         "--variant",
         action="append",
-        choices=["default", "root-anchored"],
-        help="registration variant (repeatable; default: all)",
+        choices=["default", "root-anchored", "plain"],
+        help="registration variant (repeatable; default: default and root-anchored)",
     )
     quality.set_defaults(handler=_registration_quality)
 

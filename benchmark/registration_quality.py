@@ -19,7 +19,12 @@ import pandas as pd
 from benchmark.grid import TRAINING_STATE, StateGrid
 from tsmrpm import RPMConfig, tps_rpm
 
-VARIANTS = {"default": None, "root-anchored": [(0, 0)]}
+# name -> (settings, known correspondences); "plain" is the paper's algorithm as written.
+VARIANTS = {
+    "default": (RPMConfig(), None),
+    "root-anchored": (RPMConfig(), [(0, 0)]),
+    "plain": (RPMConfig(affine_regularization=0.0, rotation_starts=1), None),
+}
 
 
 def ends_and_order(correspondence: np.ndarray, tolerance_nodes: int = 1) -> tuple[bool, bool]:
@@ -31,13 +36,12 @@ def ends_and_order(correspondence: np.ndarray, tolerance_nodes: int = 1) -> tupl
     return ends_right, no_fold
 
 
-def evaluate_state(grid: StateGrid, trial_id: int, variant: str, config: RPMConfig) -> dict:
+def evaluate_state(grid: StateGrid, trial_id: int, variant: str) -> dict:
     """Register the training rope onto state `trial_id` of `grid`; one row of results."""
     state = grid.state(trial_id)
+    config, fixed_pairs = VARIANTS[variant]
     started = time.perf_counter()
-    registration = tps_rpm(
-        TRAINING_STATE.nodes(), state.nodes(), config, fixed_pairs=VARIANTS[variant]
-    )
+    registration = tps_rpm(TRAINING_STATE.nodes(), state.nodes(), config, fixed_pairs=fixed_pairs)
     elapsed = time.perf_counter() - started
     ends_right, no_fold = ends_and_order(registration.correspondence)
     return {
@@ -53,14 +57,13 @@ def evaluate_state(grid: StateGrid, trial_id: int, variant: str, config: RPMConf
 
 
 def _evaluate_chunk(args) -> list[dict]:
-    grid, trial_ids, variant, config = args
-    return [evaluate_state(grid, trial_id, variant, config) for trial_id in trial_ids]
+    grid, trial_ids, variant = args
+    return [evaluate_state(grid, trial_id, variant) for trial_id in trial_ids]
 
 
 def measure(
     grid: StateGrid,
     variants: list[str],
-    config: RPMConfig = RPMConfig(),
     every: int = 1,
     workers: int = 1,
 ) -> pd.DataFrame:
@@ -73,7 +76,7 @@ def measure(
         raise ValueError(f"Expected `variants` among {sorted(VARIANTS)}, got {sorted(unknown)}.")
     trial_ids = list(range(0, len(grid), every))
     chunks = [
-        (grid, trial_ids[start : start + 64], variant, config)
+        (grid, trial_ids[start : start + 64], variant)
         for variant in variants
         for start in range(0, len(trial_ids), 64)
     ]
