@@ -2,8 +2,9 @@
 
 Reduced coordinates keep every segment its exact length, as the paper's inextensible rope.
 Segment k has its link frame at node k with its x axis along the segment; node N is the far end
-of the last segment. PyBullet's hidden spherical-joint motors are replaced by weak velocity
-motors (`bending_friction_nm`, 0 turns them off), which also act as bending resistance.
+of the last segment. PyBullet's hidden spherical-joint motors, which would make the chain a
+stiff rod, are turned off; `bending_friction_nm` > 0 keeps them as weak velocity motors that act
+as friction-like bending resistance, at a higher step cost.
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ class RopeConfig:
         PyBullet joint damping of every spherical joint. It acts on gram-scale segments of
         ~5e-8 kg m^2: values near 0.5 make the explicit damping unstable and the rope explodes.
     bending_friction_nm : float
-        Maximum torque of the velocity motor on every joint (bending resistance).
+        Maximum torque of the velocity motor on every joint (bending resistance); 0, the
+        default, turns the motors off.
     lateral_friction : float
         Coulomb friction coefficient against the table.
     rolling_friction, spinning_friction : float
@@ -58,7 +60,7 @@ class RopeConfig:
     radius_m: float = 0.005
     segment_mass_kg: float = 0.0014
     joint_damping: float = 1e-4
-    bending_friction_nm: float = 1e-4
+    bending_friction_nm: float = 0.0
     lateral_friction: float = 0.5
     rolling_friction: float = 1e-3
     spinning_friction: float = 1e-3
@@ -174,7 +176,7 @@ class Rope:
         self.release_motors()
 
     def release_motors(self) -> None:
-        """Replace the hidden position motors by weak velocity motors (bending resistance)."""
+        """Turn the hidden position motors into velocity motors of `bending_friction_nm`."""
         force = [self.config.bending_friction_nm] * 3
         for joint in range(self.config.segments - 1):
             p.setJointMotorControlMultiDof(
