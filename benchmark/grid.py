@@ -39,6 +39,19 @@ class RopeState:
 TRAINING_STATE = RopeState(p0_x_m=0.0, p0_y_m=0.0, theta0_deg=0.0, l0_m=0.20, theta_c_deg=90.0)
 
 
+def straightening_demo(frames: int = 6) -> np.ndarray:
+    """Training rope frames (frames, 21, 2): the corner opens from 90 to 180 degrees."""
+    corner = TRAINING_STATE.theta_c_deg
+    return np.stack(
+        [
+            RopeState(
+                0.0, 0.0, 0.0, TRAINING_STATE.l0_m, corner + (180.0 - corner) * t / (frames - 1)
+            ).nodes()
+            for t in range(frames)
+        ]
+    )
+
+
 @dataclass(frozen=True)
 class StateGrid:
     """A Cartesian grid of rope states; trial_id enumerates it with x slowest, theta_c fastest."""

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from benchmark.grid import PAPER_GRID, TRAINING_STATE, RopeState
+from benchmark.grid import PAPER_GRID, TRAINING_STATE, straightening_demo
 from sim.config import SimConfig
 from sim.execute import execute
 from sim.scene import Scene
@@ -46,7 +46,7 @@ def registration_times(states: int = 20) -> dict:
 def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> dict:
     """Milliseconds per step executing TSM-RPM plans (both arms tracking by IK every tick),
     against stepping the same scene with the arms idle; and the cost of a rebuild."""
-    demo = np.stack([RopeState(0, 0, 0, 0.2, 90.0 + 18.0 * t).nodes() for t in range(6)])
+    demo = straightening_demo()
     per_step, idle_per_step, rebuild = [], [], []
     with Scene(config) as scene:
         for trial in range(trials):

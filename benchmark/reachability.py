@@ -10,24 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from benchmark.grid import TRAINING_STATE, RopeState, StateGrid
+from benchmark.grid import TRAINING_STATE, RopeState, StateGrid, straightening_demo
 from sim.arm import HOME
 from sim.config import SimConfig
 from sim.scene import Scene, root_frame
 from tsmrpm import stretch_check, tps_transfer, tsm_transfer
-
-
-def straightening_demo(frames: int = 6) -> np.ndarray:
-    """Training rope frames (frames, 21, 2): the corner opens from 90 to 180 degrees."""
-    corner = TRAINING_STATE.theta_c_deg
-    return np.stack(
-        [
-            RopeState(
-                0.0, 0.0, 0.0, TRAINING_STATE.l0_m, corner + (180.0 - corner) * t / (frames - 1)
-            ).nodes()
-            for t in range(frames)
-        ]
-    )
 
 
 def plan_waypoints(state: RopeState, method: str, demo: np.ndarray) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from sim.rope import RopeConfig
+from tsmrpm._validation import check_config_fields
 
 
 @dataclass(frozen=True)
@@ -61,25 +62,19 @@ class SimConfig:
     max_speed_m_s: float = 20.0
 
     def __post_init__(self):
-        positive = (
-            "time_step_s",
-            "solver_residual_threshold",
-            "grasp_max_force_n",
-            "tensile_limit_n",
-            "max_tcp_speed_m_s",
-            "ik_tolerance_m",
-            "shaft_radius_m",
-            "shaft_height_m",
-            "max_speed_m_s",
+        check_config_fields(
+            self,
+            positive=(
+                "time_step_s",
+                "solver_residual_threshold",
+                "grasp_max_force_n",
+                "tensile_limit_n",
+                "max_tcp_speed_m_s",
+                "ik_tolerance_m",
+                "shaft_radius_m",
+                "shaft_height_m",
+                "max_speed_m_s",
+            ),
+            non_negative=("sever_tolerance_m", "settle_s"),
+            integers={"solver_iterations": 1},
         )
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"SimConfig.{name} must be > 0, got {getattr(self, name)!r}.")
-        for name in ("sever_tolerance_m", "settle_s"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"SimConfig.{name} must be >= 0, got {getattr(self, name)!r}.")
-        if not isinstance(self.solver_iterations, int) or self.solver_iterations < 1:
-            raise ValueError(
-                "SimConfig.solver_iterations must be an integer >= 1, "
-                f"got {self.solver_iterations!r}."
-            )

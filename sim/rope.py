@@ -15,6 +15,7 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
+from tsmrpm._validation import check_config_fields
 from tsmrpm.rotations import frames_along
 
 
@@ -70,22 +71,20 @@ class RopeConfig:
     shape: str = "cylinder"
 
     def __post_init__(self):
-        if not isinstance(self.segments, int) or self.segments < 2:
-            raise ValueError(f"RopeConfig.segments must be an integer >= 2, got {self.segments!r}.")
-        for name in ("segment_length_m", "radius_m", "segment_mass_kg", "inertia_scale"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"RopeConfig.{name} must be > 0, got {getattr(self, name)!r}.")
-        for name in (
-            "joint_damping",
-            "bending_friction_nm",
-            "lateral_friction",
-            "rolling_friction",
-            "spinning_friction",
-            "linear_damping",
-            "angular_damping",
-        ):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"RopeConfig.{name} must be >= 0, got {getattr(self, name)!r}.")
+        check_config_fields(
+            self,
+            positive=("segment_length_m", "radius_m", "segment_mass_kg", "inertia_scale"),
+            non_negative=(
+                "joint_damping",
+                "bending_friction_nm",
+                "lateral_friction",
+                "rolling_friction",
+                "spinning_friction",
+                "linear_damping",
+                "angular_damping",
+            ),
+            integers={"segments": 2},
+        )
         if self.shape not in ("cylinder", "capsule"):
             raise ValueError(
                 f"RopeConfig.shape must be 'cylinder' or 'capsule', got {self.shape!r}."

@@ -38,3 +38,27 @@ def as_array(value, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
     if not np.all(np.isfinite(array)):
         raise ValueError(f"Expected `{name}` to contain only finite values.")
     return array
+
+
+def check_config_fields(
+    config, positive=(), non_negative=(), integers: dict[str, int] | None = None
+) -> None:
+    """Raise ValueError naming `Class.field` for the first field of `config` out of range.
+
+    positive : fields that must be finite numbers > 0; non_negative : finite numbers >= 0;
+    integers : {field: minimum} for fields that must be integers >= minimum.
+    """
+    owner = type(config).__name__
+    for names, bound, holds in (
+        (positive, "> 0", np.greater),
+        (non_negative, ">= 0", np.greater_equal),
+    ):
+        for name in names:
+            value = getattr(config, name)
+            ok = isinstance(value, int | float | np.number) and not isinstance(value, bool)
+            if not (ok and np.isfinite(value) and holds(value, 0)):
+                raise ValueError(f"{owner}.{name} must be a finite number {bound}, got {value!r}.")
+    for name, minimum in (integers or {}).items():
+        value = getattr(config, name)
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+            raise ValueError(f"{owner}.{name} must be an integer >= {minimum}, got {value!r}.")

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.distance import cdist
 
-from tsmrpm._validation import as_points
+from tsmrpm._validation import as_points, check_config_fields
 from tsmrpm.rotations import nearest_rotation, rotation_about
 from tsmrpm.tps import TPS, TPSBasis
 
@@ -81,15 +81,12 @@ class RPMConfig:
     normalized_radius: float = 0.1
 
     def __post_init__(self):
-        positive = ("T0", "T_min", "outlier_distance", "sinkhorn_tol", "normalized_radius")
-        for name in positive:
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"RPMConfig.{name} must be a finite number > 0, got {value!r}.")
-        for name in ("lam0", "lam_min", "affine_regularization"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"RPMConfig.{name} must be a finite number >= 0, got {value!r}.")
+        check_config_fields(
+            self,
+            positive=("T0", "T_min", "outlier_distance", "sinkhorn_tol", "normalized_radius"),
+            non_negative=("lam0", "lam_min", "affine_regularization"),
+            integers={"inner_iterations": 1, "sinkhorn_iterations": 1, "rotation_starts": 1},
+        )
         if not 0 < self.rate < 1:
             raise ValueError(f"RPMConfig.rate must lie in (0, 1), got {self.rate!r}.")
         if self.T_min >= self.T0:
@@ -97,10 +94,6 @@ class RPMConfig:
                 f"RPMConfig.T_min must be smaller than T0, got T_min={self.T_min!r} >= "
                 f"T0={self.T0!r}."
             )
-        for name in ("inner_iterations", "sinkhorn_iterations", "rotation_starts"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-                raise ValueError(f"RPMConfig.{name} must be an integer >= 1, got {value!r}.")
         if not isinstance(self.normalize, bool):
             raise ValueError(f"RPMConfig.normalize must be a bool, got {self.normalize!r}.")
 

@@ -1,7 +1,7 @@
 import numpy as np
 
-from benchmark.grid import RopeState, StateGrid
-from benchmark.reachability import measure, plan_waypoints, straightening_demo, workspace_coverage
+from benchmark.grid import RopeState, StateGrid, straightening_demo
+from benchmark.reachability import measure, plan_waypoints, workspace_coverage
 
 
 def test_tsm_plans_of_extreme_shapes_are_reachable_waypoint_by_waypoint():

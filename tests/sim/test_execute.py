@@ -4,7 +4,7 @@ import sys
 import numpy as np
 import pytest
 
-from benchmark.grid import RopeState
+from benchmark.grid import RopeState, straightening_demo
 from sim.execute import execute
 from sim.scene import Scene
 from tsmrpm import tps_transfer, tsm_transfer
@@ -66,7 +66,7 @@ def test_a_waypoint_out_of_reach_ends_the_trial_as_unreachable(scene):
 
 
 def test_tsm_rpm_straightens_the_fig1_rope_and_tps_rpm_severs_it(scene):
-    demo = np.stack([RopeState(0, 0, 0, 0.2, 90.0 + 18.0 * t).nodes() for t in range(6)])
+    demo = straightening_demo()
     test = RopeState(0.0, 0.0, 0.0, 0.30, 90.0).nodes()
 
     tsm = execute(scene, test, (0.0, 0.0, 0.0), 20, tsm_transfer(demo, test, 20).positions)
@@ -82,7 +82,7 @@ def test_tsm_rpm_straightens_the_fig1_rope_and_tps_rpm_severs_it(scene):
 
 RUN_TRIAL = """
 import numpy as np
-from benchmark.grid import RopeState
+from benchmark.grid import RopeState, straightening_demo
 from sim.execute import execute
 from sim.scene import Scene
 nodes = RopeState(0.1, -0.1, 30.0, 0.14, 60.0).nodes()
