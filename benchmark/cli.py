@@ -5,9 +5,98 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 
 from benchmark.grid import PAPER_GRID
+
+DEFAULT_CONFIG = Path("configs/paper.toml")
+
+
+class _Progress:
+    """A bar with rate and ETA on a terminal; a plain line every 30 s otherwise."""
+
+    def __init__(self, stream=sys.stderr):
+        self.stream, self.tty = stream, stream.isatty()
+        self.started = time.monotonic()
+        self.last_line = self.started
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.monotonic()
+        rate = done / max(now - self.started, 1e-9)
+        eta = (total - done) / rate if rate > 0 else float("inf")
+        text = f"{done}/{total} states  {rate:.2f}/s  ETA {_clock(eta)}"
+        if self.tty:
+            filled = int(30 * done / max(total, 1))
+            end = "\n" if done == total else ""
+            print(f"\r[{'#' * filled}{'.' * (30 - filled)}] {text}", end=end, file=self.stream)
+            self.stream.flush()
+        elif now - self.last_line >= 30 or done == total:
+            self.last_line = now
+            print(text, file=self.stream, flush=True)
+
+
+def _clock(seconds: float) -> str:
+    if not seconds < 1e7:
+        return "--:--"
+    minutes, secs = divmod(int(seconds), 60)
+    return f"{minutes // 60}:{minutes % 60:02d}:{secs:02d}"
+
+
+def _trial_ids(args: argparse.Namespace, config) -> list[int]:
+    ids = config.trial_ids()
+    if args.trials is not None:
+        try:
+            chosen = sorted({int(part) for part in args.trials.split(",") if part.strip()})
+        except ValueError:
+            raise ValueError(
+                f"--trials must be comma-separated trial ids, got {args.trials!r}"
+            ) from None
+        bad = [t for t in chosen if not 0 <= t < len(config.grid)]
+        if not chosen or bad:
+            raise ValueError(
+                f"--trials must name ids in 0..{len(config.grid) - 1}, got {args.trials!r}"
+            )
+        ids = chosen
+    if args.limit is not None:
+        ids = ids[: args.limit]
+    return ids
+
+
+def _run(args: argparse.Namespace) -> int:
+    from benchmark.config import ConfigError, load_config
+    from benchmark.sweep import run_sweep, write_states
+
+    try:
+        config = load_config(args.config)
+        ids = _trial_ids(args, config)
+    except (ConfigError, ValueError) as error:
+        print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
+        return 2
+    methods = len(config.methods)
+    if args.dry_run:
+        path = write_states(config, ids, args.out)
+        print(f"{len(ids)} states x {methods} methods = {len(ids) * methods} trials; wrote {path}")
+        return 0
+    print(
+        f"{args.config}: {len(ids)} states x {methods} methods, task {config.task}, "
+        f"{args.workers} workers -> {args.out}",
+        flush=True,
+    )
+    try:
+        info = run_sweep(
+            config, args.out, ids, args.workers, resume=args.resume, progress=_Progress()
+        )
+    except (FileExistsError, ValueError) as error:
+        print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
+        return 2
+    statuses = ", ".join(f"{k} {v}" for k, v in sorted(info["statuses"].items()))
+    rate = info["trials_run"] / info["wall_s"] if info["wall_s"] > 0 else 0.0
+    print(
+        f"{info['rows']} rows ({statuses}); ran {info['trials_run']} states in "
+        f"{info['wall_s']:.1f} s ({rate:.2f} states/s); wrote {args.out / 'trials.csv'}"
+    )
+    return 0
 
 
 def _registration_quality(args: argparse.Namespace) -> int:
@@ -66,6 +155,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", required=True)
 
+    run = commands.add_parser(
+        "run",
+        help="the benchmark sweep: every state of a config, each method, simulated",
+        description=(
+            "Record the demonstration, then plan, execute and measure every trial of the "
+            "config; rows go to OUT/trials.csv, the run's provenance to OUT/run.json."
+        ),
+    )
+    run.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="TOML config")
+    run.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
+    run.add_argument(
+        "--workers", type=_positive, default=os.cpu_count() or 1, help="worker processes"
+    )
+    subset = run.add_mutually_exclusive_group()
+    subset.add_argument("--trials", help="only these trial ids, e.g. 3,17,250")
+    subset.add_argument("--limit", type=_positive, help="only the first K trials")
+    run.add_argument("--resume", action="store_true", help="run only the trials OUT lacks")
+    run.add_argument(
+        "--dry-run", action="store_true", help="write OUT/states.csv and count the trials"
+    )
+    run.set_defaults(handler=_run)
+
     quality = commands.add_parser(
         "registration-quality",
         help="rate of good registrations of the training rope over the paper's 7350 states",
@@ -75,9 +186,11 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     quality.add_argument("--out", type=Path, default=Path("results/registration-quality"))
-    quality.add_argument("--every", type=int, default=1, help="use every N-th state (1: all 7350)")
     quality.add_argument(
-        "--workers", type=int, default=os.cpu_count() or 1, help="worker processes"
+        "--every", type=_positive, default=1, help="use every N-th state (1: all 7350)"
+    )
+    quality.add_argument(
+        "--workers", type=_positive, default=os.cpu_count() or 1, help="worker processes"
     )
     quality.add_argument(
         "--variant",
@@ -97,7 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     reach.add_argument("--method", choices=["tps-rpm", "tsm-rpm"], default="tsm-rpm")
-    reach.add_argument("--every", type=int, default=1, help="use every N-th state")
+    reach.add_argument("--every", type=_positive, default=1, help="use every N-th state")
     reach.add_argument("--out", type=Path, default=Path("results/reachability"))
     reach.set_defaults(handler=_reachability)
 
@@ -109,18 +222,24 @@ def build_parser() -> argparse.ArgumentParser:
             "simulation step while both arms track a TSM-RPM plan against the idle scene."
         ),
     )
-    perf.add_argument("--states", type=int, default=20, help="grid states to register")
-    perf.add_argument("--trials", type=int, default=3, help="simulated trials")
+    perf.add_argument("--states", type=_positive, default=20, help="grid states to register")
+    perf.add_argument("--trials", type=_positive, default=3, help="simulated trials")
     perf.set_defaults(handler=_perf)
     return parser
 
 
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    for option in ("every", "states", "trials"):
-        if getattr(args, option, 1) < 1:
-            print(f"tsmrpm-bench: error: --{option} must be >= 1", file=sys.stderr)
-            return 2
     return args.handler(args)
 
 

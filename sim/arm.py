@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
-from scipy.spatial.transform import Rotation
 
 from assets import arm_urdf
 
@@ -73,8 +72,20 @@ class Arm:
         return np.array([state[0] for state in states])
 
     def set_joints(self, joints: np.ndarray) -> None:
-        for joint, value in zip(self.joints, joints, strict=True):
-            p.resetJointState(self.body, joint, float(value), 0.0, physicsClientId=self.client)
+        p.resetJointStatesMultiDof(
+            self.body,
+            self.joints,
+            [[float(value)] for value in joints],
+            [[0.0]] * len(self.joints),
+            physicsClientId=self.client,
+        )
+
+    def tcp_position(self) -> np.ndarray:
+        """World position (3,) of the TCP."""
+        state = p.getLinkState(
+            self.body, self.tcp, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        return np.asarray(state[4])
 
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and rotation (3, 3) of the TCP."""
@@ -89,7 +100,7 @@ class Arm:
         joints; the result is clipped to the joint limits and its error measured by FK."""
         client = self.client
         seed = self.joint_positions()
-        target_orientation = _quaternion(downward_orientation(yaw))
+        target_orientation = _downward_quaternion(yaw)
         # With currentPositions given, PyBullet reads the target in the base's COM frame.
         base_position, base_orientation = p.getBasePositionAndOrientation(
             self.body, physicsClientId=client
@@ -113,13 +124,13 @@ class Arm:
             )
             joints = np.clip(np.asarray(solution[: len(self.joints)]), self.lower, self.upper)
             self.set_joints(joints)
-            error = float(np.linalg.norm(self.tcp_pose()[0] - position))
+            error = float(np.linalg.norm(self.tcp_position() - position))
             if error < 1e-5:
                 break
         self.set_joints(seed)
         return IKResult(joints=joints, error_m=error)
 
 
-def _quaternion(rotation: np.ndarray) -> list[float]:
-    """(x, y, z, w) of a rotation matrix."""
-    return list(Rotation.from_matrix(rotation).as_quat())
+def _downward_quaternion(yaw: float) -> list[float]:
+    """(x, y, z, w) of :func:`downward_orientation`: half a turn about (cos, sin)(yaw / 2)."""
+    return [float(np.cos(yaw / 2)), float(np.sin(yaw / 2)), 0.0, 0.0]

@@ -50,6 +50,13 @@ class Execution:
         Largest distance between a gripper's target and its TCP by FK, over all ticks.
     steps : int
         Physics steps simulated.
+    frame_nodes : (k, N + 1, 3) array
+        The rope when the free gripper reached each of the first k waypoints (k < T when the
+        run stopped early or the rope severed).
+    frame_tcp_positions : (k, 3) array
+        The free TCP at those moments.
+    frame_tcp_rotations : (k, 3, 3) array
+        Its orientation then.
     """
 
     status: str
@@ -63,6 +70,9 @@ class Execution:
     severed_time_s: float
     ik_max_error_m: float
     steps: int
+    frame_nodes: np.ndarray
+    frame_tcp_positions: np.ndarray
+    frame_tcp_rotations: np.ndarray
 
 
 class _Run:
@@ -75,6 +85,9 @@ class _Run:
         self.severed_frame = -1
         self.severed_time = float("nan")
         self.free_grasp: int | None = None
+        self.root_tcp = np.zeros(3)
+        self.frames: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.nodes = np.empty((scene.config.rope.segments + 1, 3))
         self.settle_ticks = int(round(scene.config.settle_s / scene.config.time_step_s))
 
     @property
@@ -84,6 +97,12 @@ class _Run:
     def result(self, status: str, error: str = "") -> Execution:
         distances = np.asarray(self.distances)
         max_distance = float(distances.max()) if len(distances) else 0.0
+        nodes = np.empty((0, *self.nodes.shape))
+        positions, rotations = np.empty((0, 3)), np.empty((0, 3, 3))
+        if self.frames:
+            nodes, positions, rotations = (
+                np.array(part) for part in zip(*self.frames, strict=True)
+            )
         return Execution(
             status=status,
             error=error,
@@ -96,6 +115,9 @@ class _Run:
             severed_time_s=self.severed_time,
             ik_max_error_m=self.ik_error,
             steps=self.steps,
+            frame_nodes=nodes,
+            frame_tcp_positions=positions,
+            frame_tcp_rotations=rotations,
         )
 
     def grasp(self, nodes: np.ndarray, grasp_index: int, root_yaw: float, free_yaw: float):
@@ -111,15 +133,15 @@ class _Run:
             self.ik_error = max(self.ik_error, solution.error_m)
             if solution.error_m > scene.config.ik_tolerance_m:
                 return f"grasp at {np.round(position, 3)} missed by {solution.error_m:.4f} m"
+        self.root_tcp = scene.root_arm.tcp_position()  # the root arm holds still from here
         _grasp(scene, scene.root_arm, 0, fixed=True)
         self.free_grasp = _grasp(scene, scene.free_arm, grasp_index, fixed=False)
         return None
 
-    def follow(self, waypoints: np.ndarray, yaws: np.ndarray, root_yaw: float) -> Execution:
+    def follow(self, waypoints: np.ndarray, yaws: np.ndarray) -> Execution:
         """Settle, move the free TCP through the waypoints, settle; the outcome."""
         scene, config = self.scene, self.scene.config
-        root_target = scene.root_arm.tcp_pose()[0]
-        current, current_yaw = scene.free_arm.tcp_pose()[0], yaws[0]
+        current, current_yaw = scene.free_arm.tcp_position(), yaws[0]
         step_length = config.max_tcp_speed_m_s * config.time_step_s
         for _ in range(self.settle_ticks):
             if message := self.tick(0):
@@ -131,7 +153,6 @@ class _Run:
             turn = np.angle(np.exp(1j * (yaw - current_yaw)))
             for k in range(1, ticks + 1 + _CATCH_UP_TICKS):
                 fraction = min(k / ticks, 1.0)
-                self.track(scene.root_arm, root_target, root_yaw)
                 error = self.track(
                     scene.free_arm,
                     current + fraction * (target - current),
@@ -147,6 +168,8 @@ class _Run:
                     f"waypoint {frame} at {np.round(target, 3)} missed by {error:.4f} m",
                 )
             current, current_yaw = target, current_yaw + turn
+            if self.severed_frame < 0:
+                self.frames.append((self.nodes.copy(), *scene.free_arm.tcp_pose()))
         for _ in range(self.settle_ticks):
             if message := self.tick(len(waypoints) - 1):
                 return self.result("sim_error", message)
@@ -156,18 +179,17 @@ class _Run:
         """Step the physics once; check health and stretch. Returns an error or None."""
         scene, config = self.scene, self.scene.config
         scene.step()
-        root, _ = scene.root_arm.tcp_pose()
-        free, _ = scene.free_arm.tcp_pose()
-        distance = float(np.linalg.norm(free - root))
+        distance = float(np.linalg.norm(scene.free_arm.tcp_position() - self.root_tcp))
         self.distances.append(distance)
-        nodes = scene.rope.nodes()
+        nodes, speed = scene.rope.nodes_and_speed()
+        self.nodes = nodes
         if not np.all(np.isfinite(nodes)):
             return "rope state is not finite"
         lengths = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
         length_error = np.abs(lengths - config.rope.segment_length_m).max()
         if length_error > _SEGMENT_TOLERANCE_M:
             return f"segment length off by {length_error:.4f} m"
-        if scene.rope.speeds()[0] > config.max_speed_m_s:
+        if speed > config.max_speed_m_s:
             return f"rope speed above {config.max_speed_m_s} m/s"
         if self.free_grasp is not None:
             force = np.linalg.norm(
@@ -187,7 +209,7 @@ class _Run:
         current = arm.joint_positions()
         limit = arm.max_velocity * self.scene.config.time_step_s
         arm.set_joints(current + np.clip(solution.joints - current, -limit, limit))
-        error = float(np.linalg.norm(arm.tcp_pose()[0] - target))
+        error = float(np.linalg.norm(arm.tcp_position() - target))
         self.ik_error = max(self.ik_error, error)
         return error
 
@@ -233,7 +255,7 @@ def execute(
         yaws = np.full(len(waypoints), np.arctan2(step[1], step[0]))
     if message := run.grasp(start, grasp_index, root_pose[2], yaws[0]):
         return run.result("unreachable", message)
-    return run.follow(waypoints, np.asarray(yaws, dtype=float), root_pose[2])
+    return run.follow(waypoints, np.asarray(yaws, dtype=float))
 
 
 def _checked_waypoints(waypoints, yaws, grasp_index: int, segments: int) -> np.ndarray:

@@ -228,29 +228,27 @@ class Rope:
 
     def nodes(self) -> np.ndarray:
         """The segment end points, (segments + 1, 3), root first."""
+        return self.nodes_and_speed()[0]
+
+    def nodes_and_speed(self) -> tuple[np.ndarray, float]:
+        """The nodes (see :meth:`nodes`) and the largest linear speed of any segment (m/s),
+        from one read of the link states."""
         client, length = self.client, self.config.segment_length_m
         com, orientation = p.getBasePositionAndOrientation(self.body, physicsClientId=client)
         base_axis = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)[:, 0]
         states = p.getLinkStates(
             self.body,
             list(range(self.config.segments - 1)),
+            computeLinkVelocity=True,
             computeForwardKinematics=True,
             physicsClientId=client,
         )
-        frames = [np.asarray(state[4]) for state in states]
+        frames = np.array([state[4] for state in states])
         last_axis = np.asarray(p.getMatrixFromQuaternion(states[-1][5])).reshape(3, 3)[:, 0]
         root = np.asarray(com) - base_axis * length / 2
-        return np.vstack([root, *frames, frames[-1] + last_axis * length])
-
-    def speeds(self) -> tuple[float, float]:
-        """The largest linear and angular speed of any segment (m/s, rad/s)."""
-        linear, angular = p.getBaseVelocity(self.body, physicsClientId=self.client)
-        states = p.getLinkStates(
-            self.body,
-            list(range(self.config.segments - 1)),
-            computeLinkVelocity=True,
-            physicsClientId=self.client,
+        nodes = np.vstack([root, frames, frames[-1] + last_axis * length])
+        velocities = np.array(
+            [p.getBaseVelocity(self.body, physicsClientId=client)[0]]
+            + [state[6] for state in states]
         )
-        linear_speeds = [np.linalg.norm(linear)] + [np.linalg.norm(s[6]) for s in states]
-        angular_speeds = [np.linalg.norm(angular)] + [np.linalg.norm(s[7]) for s in states]
-        return float(max(linear_speeds)), float(max(angular_speeds))
+        return nodes, float(np.sqrt((velocities**2).sum(axis=1).max()))

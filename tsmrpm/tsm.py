@@ -63,6 +63,7 @@ def tsm_transfer(
     variant: str = "cartesian",
     frame: str = "root",
     fixed_pairs=None,
+    registration: Registration | None = None,
 ) -> TSMTransfer:
     """Transfer a demonstration onto a test curve in tangent space (TSM-RPM).
 
@@ -95,6 +96,10 @@ def tsm_transfer(
         Eq. (13) literally, tangents copied in the world frame.
     fixed_pairs : sequence of (i, j), optional
         Known node correspondences for the Cartesian registration (e.g. ``[(0, 0)]``).
+    registration : Registration, optional
+        "cartesian" only: an existing registration of ``train_frames[0]`` onto `test_points`
+        (e.g. the one a TPS transfer of the same scene used) instead of computing one;
+        `config` and `fixed_pairs` are then unused.
 
     Segment weights come from node weights: training segment i (nodes i, i + 1) matches test
     segment j (nodes j, j + 1) by (M[i, j] + M[i+1, j+1]) / 2, normalised over the training
@@ -128,6 +133,14 @@ def tsm_transfer(
             "variant='tangent' needs `train_frames` with N >= 5 and `test_points` with N' >= 3 "
             f"nodes, got N = {nodes} and N' = {len(test_points)}."
         )
+    if registration is not None:
+        if variant != "cartesian":
+            raise ValueError("Expected `registration` only with variant='cartesian'.")
+        if np.shape(registration.correspondence) != (nodes, len(test_points)):
+            raise ValueError(
+                f"Expected `registration` with a ({nodes}, {len(test_points)}) correspondence "
+                f"(train_frames[0] onto test_points), got {np.shape(registration.correspondence)}."
+            )
     train_tangents = unit_tangents(train_frames, "train_frames")  # (T, N-1, n)
     test_tangents = unit_tangents(test_points, "test_points")  # (N'-1, n)
     if variant == "cartesian":
@@ -140,6 +153,7 @@ def tsm_transfer(
             config or RPMConfig(),
             frame,
             fixed_pairs,
+            registration,
         )
     else:
         mapped, registration, test_grasp = _map_tangent_graphs(
@@ -200,10 +214,19 @@ def _combine(weights: np.ndarray, tangents: np.ndarray) -> np.ndarray:
 
 
 def _map_cartesian(
-    train_frames, train_tangents, test_points, test_tangents, grasp_index, config, frame, pairs
+    train_frames,
+    train_tangents,
+    test_points,
+    test_tangents,
+    grasp_index,
+    config,
+    frame,
+    pairs,
+    registration,
 ):
     """Eq. (13): the Cartesian correspondence M' maps training tangents to test tangents."""
-    registration = tps_rpm(train_frames[0], test_points, config, fixed_pairs=pairs)
+    if registration is None:
+        registration = tps_rpm(train_frames[0], test_points, config, fixed_pairs=pairs)
     correspondence = registration.correspondence
     weights = segment_weights(correspondence)
     dim = test_points.shape[1]

@@ -1,0 +1,243 @@
+"""Benchmark configs: TOML files describing a sweep, validated completely before any work.
+
+A config has the sections below; every key is optional and defaults to the paper's benchmark.
+
+```toml
+[run]            task, methods, seed, trials (a subset of trial ids)
+[grid]           p0_x_m, p0_y_m, theta0_deg, l0_m, theta_c_deg: a list, or {start, stop, step}
+[demonstration]  frames
+[observation]    noise_std_m, drop_fraction
+[registration]   the fields of tsmrpm.RPMConfig
+[simulation]     the fields of sim.config.SimConfig; [simulation.rope] those of RopeConfig
+```
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmark.grid import StateGrid
+from benchmark.methods import METHODS
+from sim.config import SimConfig
+from sim.rope import RopeConfig
+from tsmrpm import RPMConfig
+
+TASKS = ("straighten", "wind")
+
+
+class ConfigError(ValueError):
+    """A config that cannot be used; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """A validated benchmark config (see the module docstring for the file format)."""
+
+    task: str = "straighten"
+    methods: tuple[str, ...] = ("tps-rpm", "tsm-rpm")
+    seed: int = 0
+    trials: tuple[int, ...] | None = None
+    grid: StateGrid = field(default_factory=StateGrid)
+    demo_frames: int = 10
+    noise_std_m: float = 0.0
+    drop_fraction: float = 0.0
+    registration: RPMConfig = field(default_factory=RPMConfig)
+    simulation: SimConfig = field(default_factory=SimConfig)
+
+    def trial_ids(self) -> list[int]:
+        """The trial ids this config runs, ascending."""
+        return list(self.trials) if self.trials is not None else list(range(len(self.grid)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (for run.json), every value resolved."""
+        return _plain(dataclasses.asdict(self))
+
+
+_SECTIONS = {
+    "run": {"task", "methods", "seed", "trials"},
+    "grid": {"p0_x_m", "p0_y_m", "theta0_deg", "l0_m", "theta_c_deg"},
+    "demonstration": {"frames"},
+    "observation": {"noise_std_m", "drop_fraction"},
+    "registration": {f.name for f in dataclasses.fields(RPMConfig)},
+    "simulation": {f.name for f in dataclasses.fields(SimConfig)},
+}
+
+
+def load_config(path: str | Path) -> BenchConfig:
+    """Read and validate a config file; raises ConfigError naming the path and the key."""
+    path = Path(path)
+    try:
+        with path.open("rb") as file:
+            data = tomllib.load(file)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except (OSError, tomllib.TOMLDecodeError) as error:
+        raise ConfigError(f"{path}: cannot read it as TOML ({error})") from None
+    return parse_config(data, str(path))
+
+
+def parse_config(data: dict, source: str = "<config>") -> BenchConfig:
+    """Validate TOML data (as from tomllib) into a BenchConfig."""
+    for section, values in data.items():
+        if section not in _SECTIONS:
+            raise ConfigError(
+                f"{source}: unknown section [{section}]; expected one of "
+                f"{', '.join(sorted(_SECTIONS))}"
+            )
+        if not isinstance(values, dict):
+            raise ConfigError(f"{source}: [{section}] must be a table")
+        for key in values:
+            if key not in _SECTIONS[section] and not (section == "simulation" and key == "rope"):
+                raise ConfigError(f"{source}: unknown key '{key}' in [{section}]")
+    run, grid = data.get("run", {}), data.get("grid", {})
+    demo, observation = data.get("demonstration", {}), data.get("observation", {})
+    settings: dict[str, Any] = {}
+    if "task" in run:
+        settings["task"] = _choice(run["task"], TASKS, source, "run.task")
+    if "methods" in run:
+        methods = run["methods"]
+        if not isinstance(methods, list) or not methods:
+            raise ConfigError(f"{source}: run.methods must be a non-empty list of method names")
+        for method in methods:
+            _choice(method, tuple(METHODS), source, "run.methods")
+        if len(set(methods)) != len(methods):
+            raise ConfigError(f"{source}: run.methods lists a method twice")
+        settings["methods"] = tuple(methods)
+    if "seed" in run:
+        settings["seed"] = _integer(run["seed"], source, "run.seed", minimum=0)
+    simulation = dict(data.get("simulation", {}))
+    rope = _dataclass(RopeConfig, simulation.pop("rope", {}), source, "simulation.rope")
+    settings["simulation"] = _dataclass(SimConfig, simulation, source, "simulation", rope=rope)
+    settings["grid"] = _grid(grid, source, settings["simulation"].rope.length_m)
+    if "trials" in run:
+        trials = run["trials"]
+        if not isinstance(trials, list) or not trials:
+            raise ConfigError(f"{source}: run.trials must be a non-empty list of trial ids")
+        ids = [_integer(t, source, "run.trials", minimum=0) for t in trials]
+        if max(ids) >= len(settings["grid"]):
+            raise ConfigError(
+                f"{source}: run.trials has id {max(ids)}, but the grid has "
+                f"{len(settings['grid'])} states (ids 0 to {len(settings['grid']) - 1})"
+            )
+        if len(set(ids)) != len(ids):
+            raise ConfigError(f"{source}: run.trials lists a trial id twice")
+        settings["trials"] = tuple(sorted(ids))
+    if "frames" in demo:
+        settings["demo_frames"] = _integer(demo["frames"], source, "demonstration.frames", 2)
+    if "noise_std_m" in observation:
+        settings["noise_std_m"] = _number(
+            observation["noise_std_m"], source, "observation.noise_std_m", 0.0
+        )
+    if "drop_fraction" in observation:
+        fraction = _number(observation["drop_fraction"], source, "observation.drop_fraction", 0.0)
+        if fraction >= 1.0:
+            raise ConfigError(
+                f"{source}: observation.drop_fraction must be below 1, got {fraction}"
+            )
+        settings["drop_fraction"] = fraction
+    settings["registration"] = _dataclass(
+        RPMConfig, data.get("registration", {}), source, "registration"
+    )
+    return BenchConfig(**settings)
+
+
+def _grid(table: dict, source: str, rope_length_m: float) -> StateGrid:
+    axes = {}
+    for name, value in table.items():
+        key = f"grid.{name}"
+        if isinstance(value, dict):
+            unknown = set(value) - {"start", "stop", "step"}
+            if unknown or len(value) != 3:
+                raise ConfigError(f"{source}: {key} must be a list or {{start, stop, step}}")
+            start, stop, step = (
+                _number(value[k], source, f"{key}.{k}") for k in ("start", "stop", "step")
+            )
+            if step <= 0 or stop < start:
+                raise ConfigError(
+                    f"{source}: {key} needs step > 0 and stop >= start, got start={start}, "
+                    f"stop={stop}, step={step}"
+                )
+            count = int(np.floor((stop - start) / step + 1e-9)) + 1
+            values = tuple(round(start + k * step, 12) for k in range(count))
+        elif isinstance(value, list) and value:
+            values = tuple(_number(v, source, key) for v in value)
+        else:
+            raise ConfigError(f"{source}: {key} must be a non-empty list or {{start, stop, step}}")
+        if len(set(values)) != len(values):
+            raise ConfigError(f"{source}: {key} lists a value twice")
+        axes[name] = values
+    grid = StateGrid(**axes)
+    for value in grid.l0_m:
+        if not 0 < value < rope_length_m:
+            raise ConfigError(
+                f"{source}: grid.l0_m must lie strictly between 0 and the rope length "
+                f"{rope_length_m} m, got {value}"
+            )
+    for value in grid.theta_c_deg:
+        if not 0 < value <= 180:
+            raise ConfigError(f"{source}: grid.theta_c_deg must lie in (0, 180], got {value}")
+    return grid
+
+
+def _dataclass(cls, table: dict, source: str, section: str, **extra):
+    values = dict(extra)
+    for f in dataclasses.fields(cls):
+        if f.name not in table:
+            continue
+        key, value, default = f"{section}.{f.name}", table[f.name], getattr(cls(), f.name)
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
+        elif isinstance(default, int):
+            value = _integer(value, source, key)
+        elif isinstance(default, float):
+            value = _number(value, source, key)
+        elif isinstance(default, tuple):
+            if not isinstance(value, list) or len(value) != len(default):
+                raise ConfigError(
+                    f"{source}: {key} must be a list of {len(default)} numbers, got {value!r}"
+                )
+            value = tuple(_number(v, source, key) for v in value)
+        elif isinstance(default, str) and not isinstance(value, str):
+            raise ConfigError(f"{source}: {key} must be a string, got {value!r}")
+        values[f.name] = value
+    try:
+        return cls(**values)
+    except ValueError as error:
+        raise ConfigError(f"{source}: [{section}] {error}") from None
+
+
+def _number(value, source: str, key: str, minimum: float | None = None) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+        raise ConfigError(f"{source}: {key} must be a finite number, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise ConfigError(f"{source}: {key} must be >= {minimum}, got {value}")
+    return float(value)
+
+
+def _integer(value, source: str, key: str, minimum: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{source}: {key} must be an integer, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise ConfigError(f"{source}: {key} must be >= {minimum}, got {value}")
+    return value
+
+
+def _choice(value, choices: tuple[str, ...], source: str, key: str) -> str:
+    if value not in choices:
+        raise ConfigError(f"{source}: {key} must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value

@@ -1,0 +1,267 @@
+"""The sweep runner: every trial of a config, in parallel, crash-safe and resumable.
+
+Rows are appended to `OUT/rows.csv` (flushed) as each state finishes, so killing the run loses
+only the states in flight, and `resume=True` runs exactly the missing ones. At the end
+`OUT/trials.csv` holds every row sorted by (trial_id, method). The runner is written against
+`concurrent.futures.Executor`; the default is a process pool with one PyBullet client per
+worker. A worker that dies takes its in-flight states with it: they are rerun one at a time in
+a fresh pool, and the one that kills its worker again becomes an error row.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import multiprocessing
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+
+from benchmark.config import BenchConfig
+from benchmark.demonstration import Demonstration, load_or_record
+from benchmark.grid import RopeState
+from benchmark.trial import COLUMNS, STATE_COLUMNS, _row, run_state
+from sim.scene import Scene
+
+ROWS = "rows.csv"
+TRIALS = "trials.csv"
+STATES = "states.csv"
+RUN = "run.json"
+
+_worker: tuple[BenchConfig, Demonstration, Scene] | None = None
+
+
+def _init_worker(config: BenchConfig, demo: Demonstration) -> None:
+    global _worker
+    _worker = (config, demo, Scene(config.simulation))
+
+
+def _run_in_worker(trial_id: int) -> list[dict]:
+    config, demo, scene = _worker
+    return run_state(trial_id, config, demo, scene)
+
+
+def process_pool(workers: int, config: BenchConfig, demo: Demonstration) -> Executor:
+    """The default executor: `workers` spawned processes, each with its own PyBullet client."""
+    return ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_init_worker,
+        initargs=(config, demo),
+    )
+
+
+def write_states(config: BenchConfig, trial_ids: Iterable[int], out: Path) -> Path:
+    """`OUT/states.csv`: trial_id and the five state columns of every trial."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / STATES
+    with path.open("w", newline="") as file:
+        writer = csv.writer(file)
+        writer.writerow(["trial_id", *STATE_COLUMNS])
+        for trial_id in trial_ids:
+            state = config.grid.state(trial_id)
+            writer.writerow([trial_id, *(getattr(state, c) for c in STATE_COLUMNS)])
+    return path
+
+
+class RowLog:
+    """The append-only `rows.csv`: one line per finished row, flushed and fsynced."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        if path.exists():
+            _drop_torn_tail(path)
+        fresh = not path.exists() or path.stat().st_size == 0
+        self.file = path.open("a", newline="")
+        self.writer = csv.DictWriter(self.file, fieldnames=COLUMNS)
+        if fresh:
+            self.writer.writeheader()
+            self.file.flush()
+
+    def append(self, rows: list[dict]) -> None:
+        self.writer.writerows(rows)
+        self.file.flush()
+        os.fsync(self.file.fileno())
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The complete rows of a rows or trials CSV."""
+    if not path.exists():
+        return []
+    with path.open(newline="") as file:
+        return [row for row in csv.DictReader(file) if None not in row.values()]
+
+
+def run_sweep(
+    config: BenchConfig,
+    out: Path,
+    trial_ids: list[int],
+    workers: int,
+    resume: bool = False,
+    executor_factory: Callable[[int, BenchConfig, Demonstration], Executor] = process_pool,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict:
+    """Run every state in `trial_ids` not yet in OUT (all methods); returns run.json's data."""
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.time()
+    rows_path = out / ROWS
+    if rows_path.exists() and not resume:
+        raise FileExistsError(
+            f"{out} already holds results ({ROWS}); pass --resume to continue that run, or "
+            "choose another output folder."
+        )
+    _check_same_config(out, config, resume)
+    demo = load_or_record(out / "demos", config.task, config.demo_frames, config.simulation)
+    done = _finished_states(read_rows(rows_path), config.methods)
+    todo = [t for t in trial_ids if t not in done]
+    log = RowLog(rows_path)
+    info = {
+        "config": config.to_dict(),
+        "trials_requested": len(trial_ids),
+        "trials_already_done": len(trial_ids) - len(todo),
+        "workers": workers,
+        "started": _now(),
+        **environment(),
+    }
+    (out / RUN).write_text(json.dumps(info, indent=2) + "\n")
+    try:
+        _run_all(todo, config, demo, workers, executor_factory, log, progress)
+    finally:
+        log.close()
+    rows = read_rows(rows_path)
+    wanted = set(trial_ids)
+    _write_trials(out / TRIALS, [r for r in rows if int(r["trial_id"]) in wanted])
+    statuses: dict[str, int] = {}
+    for row in rows:
+        if int(row["trial_id"]) in wanted:
+            statuses[row["status"]] = statuses.get(row["status"], 0) + 1
+    info.update(
+        finished=_now(),
+        wall_s=time.time() - started,
+        trials_run=len(todo),
+        rows=sum(statuses.values()),
+        statuses=statuses,
+    )
+    (out / RUN).write_text(json.dumps(info, indent=2) + "\n")
+    return info
+
+
+def _run_all(todo, config, demo, workers, executor_factory, log, progress) -> None:
+    total, finished = len(todo), 0
+    pending = list(reversed(todo))  # popped from the end: ascending trial ids
+    suspects: list[int] = []  # states in flight when a worker died: rerun one at a time
+    while pending or suspects:
+        alone = bool(suspects)
+        executor = executor_factory(1 if alone else workers, config, demo)
+        in_flight: dict[Future, int] = {}
+        try:
+            queue = suspects if alone else pending
+            capacity = 1 if alone else 2 * workers
+            while queue or in_flight:
+                while queue and len(in_flight) < capacity:
+                    trial_id = queue.pop()
+                    in_flight[executor.submit(_run_in_worker, trial_id)] = trial_id
+                done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                for future in done:
+                    rows = future.result()  # raises BrokenProcessPool if a worker died
+                    del in_flight[future]
+                    log.append(rows)
+                    finished += 1
+                    if progress:
+                        progress(finished, total)
+        except BrokenProcessPool:
+            lost = sorted(in_flight.values(), reverse=True)
+            if alone:  # it died again on its own: this state kills the physics
+                (trial_id,) = lost
+                log.append(_crash_rows(trial_id, config))
+                finished += 1
+                if progress:
+                    progress(finished, total)
+            else:
+                suspects.extend(lost)
+        finally:
+            executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _crash_rows(trial_id: int, config: BenchConfig) -> list[dict]:
+    state: RopeState = config.grid.state(trial_id)
+    base = {"trial_id": trial_id, "task": config.task}
+    base.update({column: getattr(state, column) for column in STATE_COLUMNS})
+    message = "the worker process died running this trial"
+    return [_row(base, method, status="error", error=message) for method in config.methods]
+
+
+def _finished_states(rows: list[dict], methods: tuple[str, ...]) -> set[int]:
+    seen: dict[int, set[str]] = {}
+    for row in rows:
+        seen.setdefault(int(row["trial_id"]), set()).add(row["method"])
+    return {trial_id for trial_id, done in seen.items() if set(methods) <= done}
+
+
+def _write_trials(path: Path, rows: list[dict]) -> None:
+    unique = {(int(r["trial_id"]), r["method"]): r for r in rows}
+    temporary = path.with_suffix(".tmp")
+    with temporary.open("w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(unique[key] for key in sorted(unique))
+    temporary.replace(path)
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """Cut a last line that a kill left half written."""
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        path.write_bytes(data[: data.rfind(b"\n") + 1])
+
+
+def _check_same_config(out: Path, config: BenchConfig, resume: bool) -> None:
+    run = out / RUN
+    if resume and run.exists():
+        saved = json.loads(run.read_text()).get("config")
+        if saved != config.to_dict():
+            raise ValueError(
+                f"{out} holds a run of another config; resume it with the config it was "
+                "started with, or choose another output folder."
+            )
+
+
+def environment() -> dict:
+    """Package versions, git commit and machine, for run.json."""
+    versions = {}
+    for package in ("tsmrpm", "numpy", "scipy", "pybullet"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).parent,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit = "unknown"
+    return {
+        "versions": versions,
+        "python": sys.version.split()[0],
+        "git_commit": commit,
+        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},
+    }
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
