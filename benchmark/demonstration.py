@@ -41,8 +41,6 @@ class Demonstration:
         The free gripper's pose at each frame.
     final_nodes : (N + 1, 3) array
         The rope at rest after the last frame: the shape trials are compared with.
-    shaft_xy : (2,) array
-        The shaft's position (winding only; NaN otherwise).
     """
 
     task: str
@@ -51,7 +49,6 @@ class Demonstration:
     tcp_positions: np.ndarray
     tcp_rotations: np.ndarray
     final_nodes: np.ndarray
-    shaft_xy: np.ndarray
 
     def save(self, path: Path, settings: dict) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -76,7 +73,6 @@ class Demonstration:
                 tcp_positions=data["tcp_positions"],
                 tcp_rotations=data["tcp_rotations"],
                 final_nodes=data["final_nodes"],
-                shaft_xy=data["shaft_xy"],
             )
             return demo, json.loads(str(data["settings"]))
 
@@ -86,12 +82,15 @@ def training_state(task: str) -> RopeState:
     return WIND_TRAINING_STATE if task == "wind" else TRAINING_STATE
 
 
-def shaft_position(task: str, config: SimConfig) -> np.ndarray:
-    """Where the shaft stands in the training scene (NaN for tasks without one): touching the
-    rope's left side at its middle."""
+def shaft_position(task: str, nodes: np.ndarray, config: SimConfig) -> np.ndarray | None:
+    """Where the shaft stands for a rope lying at `nodes` (planar, root first); None for tasks
+    without one. It touches the rope's left side at the middle node, in training and at test."""
     if task != "wind":
-        return np.full(2, np.nan)
-    return np.array([0.20, config.shaft_radius_m + config.rope.radius_m])
+        return None
+    middle = len(nodes) // 2
+    tangent = nodes[middle + 1] - nodes[middle - 1]
+    normal = np.array([-tangent[1], tangent[0]]) / np.linalg.norm(tangent)
+    return nodes[middle] + (config.shaft_radius_m + config.rope.radius_m) * normal
 
 
 def teacher_waypoints(task: str, frames: int, config: SimConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -109,7 +108,8 @@ def teacher_waypoints(task: str, frames: int, config: SimConfig) -> tuple[np.nda
         return ends, heading
     # Wind: swing the free end about the shaft until the far half has wrapped a quarter turn
     # around it (the rope leaves the shaft's side heading +y), keeping 5 mm of slack.
-    centre = shaft_position(task, config)
+    state = training_state(task)
+    centre = shaft_position(task, state.nodes(length, config.rope.segments), config)
     wrap = config.shaft_radius_m + config.rope.radius_m
     start = np.array([length / 2, -centre[1]])
     end = np.array([wrap, length / 2 - np.pi / 2 * wrap])
@@ -127,7 +127,7 @@ def record(task: str, frames: int, scene: Scene) -> Demonstration:
     state = training_state(task)
     nodes = state.nodes(config.rope.length_m, config.rope.segments)
     waypoints, yaws = teacher_waypoints(task, frames, config)
-    shaft = shaft_position(task, config)
+    shaft = shaft_position(task, nodes, config)
     result = execute(
         scene,
         nodes,
@@ -135,7 +135,7 @@ def record(task: str, frames: int, scene: Scene) -> Demonstration:
         config.rope.segments,
         waypoints,
         yaws,
-        shaft_xy=None if task != "wind" else tuple(shaft),
+        shaft_xy=None if shaft is None else tuple(shaft),
     )
     if result.status != "ok" or result.severed or len(result.frame_nodes) != frames:
         raise RuntimeError(
@@ -149,7 +149,6 @@ def record(task: str, frames: int, scene: Scene) -> Demonstration:
         tcp_positions=result.frame_tcp_positions,
         tcp_rotations=result.frame_tcp_rotations,
         final_nodes=result.final_nodes,
-        shaft_xy=shaft,
     )
 
 

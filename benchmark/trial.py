@@ -13,7 +13,7 @@ from dataclasses import replace
 import numpy as np
 
 from benchmark.config import BenchConfig
-from benchmark.demonstration import Demonstration
+from benchmark.demonstration import Demonstration, shaft_position
 from benchmark.grid import RopeState
 from benchmark.methods import Plan, make_plans, max_gripper_distance
 from sim.execute import execute
@@ -89,9 +89,7 @@ def _execute(base, method, plan: Plan, state, observed, kept, demo, config, scen
     root_pose = (state.p0_x_m, state.p0_y_m, np.radians(state.theta0_deg))
     rope = config.simulation.rope
     nodes = state.nodes(rope.length_m, rope.segments)
-    shaft = None
-    if np.all(np.isfinite(demo.shaft_xy)):
-        shaft = tuple(_from_root_frame(demo.shaft_xy[None], root_pose)[0])
+    shaft = shaft_position(config.task, nodes, config.simulation)
     planned_distance = max_gripper_distance(plan, observed)
     result = execute(
         scene,
@@ -100,7 +98,7 @@ def _execute(base, method, plan: Plan, state, observed, kept, demo, config, scen
         int(kept[plan.grasp_index]),
         plan.waypoints,
         plan.yaws,
-        shaft_xy=shaft,
+        shaft_xy=None if shaft is None else tuple(shaft),
     )
     distortion = float("nan")
     if result.status == "ok":
@@ -139,12 +137,6 @@ def _to_root_frame(points: np.ndarray, root_pose) -> np.ndarray:
     x, y, theta = root_pose
     c, s = np.cos(theta), np.sin(theta)
     return (points - [x, y]) @ np.array([[c, -s], [s, c]])
-
-
-def _from_root_frame(points: np.ndarray, root_pose) -> np.ndarray:
-    x, y, theta = root_pose
-    c, s = np.cos(theta), np.sin(theta)
-    return points @ np.array([[c, s], [-s, c]]) + [x, y]
 
 
 def _message(error: Exception) -> str:

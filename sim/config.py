@@ -45,7 +45,7 @@ class SimConfig:
         A segment faster than this means the simulation has blown up.
     """
 
-    time_step_s: float = 1.0 / 240.0
+    time_step_s: float = 1.0 / 120.0
     solver_iterations: int = 10
     solver_residual_threshold: float = 1e-4
     rope: RopeConfig = field(default_factory=RopeConfig)
@@ -54,9 +54,9 @@ class SimConfig:
     grasp_max_force_n: float = 20.0
     tensile_limit_n: float = 10.0
     sever_tolerance_m: float = 0.005
-    max_tcp_speed_m_s: float = 0.10
+    max_tcp_speed_m_s: float = 0.30
     ik_tolerance_m: float = 1e-3
-    settle_s: float = 0.25
+    settle_s: float = 0.10
     shaft_radius_m: float = 0.02
     shaft_height_m: float = 0.10
     max_speed_m_s: float = 20.0

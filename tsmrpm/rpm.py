@@ -187,8 +187,8 @@ def tps_rpm(source, target, config: RPMConfig = RPMConfig(), fixed_pairs=None) -
     y = (target - shift) / scale
 
     best = None
-    for start, initial in enumerate(_rigid_starts(x, y, config.rotation_starts)):
-        candidate = _anneal(x, y, initial, config, pairs)
+    candidates = _anneal(x, y, _rigid_starts(x, y, config.rotation_starts), config, pairs)
+    for start, candidate in enumerate(candidates):
         # Symmetric clouds tie up to rounding; the start with the smaller rotation keeps them.
         if best is None or candidate.objective < best.objective - _TIE * abs(best.objective):
             best = candidate
@@ -269,66 +269,83 @@ class _Annealed:
 
 
 def _anneal(
-    x: np.ndarray, y: np.ndarray, initial: TPS, config: RPMConfig, pairs: np.ndarray
-) -> _Annealed:
+    x: np.ndarray, y: np.ndarray, initials: list[TPS], config: RPMConfig, pairs: np.ndarray
+) -> list[_Annealed]:
+    """Anneal from every initial transform; the starts run in lock-step (one batched
+    correspondence update per step) but each follows exactly its own schedule."""
     basis = TPSBasis.of(x)
-    transform = initial
+    transforms = list(initials)
     temperatures, lambdas = config.schedule()
     n_iter = 0
     for temperature, lam in zip(temperatures, lambdas, strict=True):
         for _ in range(config.inner_iterations):
-            warped = transform(x)
-            match = _soft_correspondence(warped, y, temperature, config, pairs)
-            targets, weights = _soft_targets(match, warped, y)
-            transform = basis.fit(
-                targets,
-                lam,
-                weights,
-                config.affine_regularization * lam,
-                nearest_rotation(transform.linear),
-            )
+            warped = np.stack([transform(x) for transform in transforms])
+            matches = _soft_correspondence(warped, y, temperature, config, pairs)
+            for k, transform in enumerate(transforms):
+                targets, weights = _soft_targets(matches[k], warped[k], y)
+                transforms[k] = basis.fit(
+                    targets,
+                    lam,
+                    weights,
+                    config.affine_regularization * lam,
+                    nearest_rotation(transform.linear),
+                )
             n_iter += 1
-    warped = transform(x)
-    match = _soft_correspondence(warped, y, temperatures[-1], config, pairs)
-    return _objective(transform, match, warped, y, temperatures[-1], lambdas[-1], n_iter)
+    warped = np.stack([transform(x) for transform in transforms])
+    matches = _soft_correspondence(warped, y, temperatures[-1], config, pairs)
+    return [
+        _objective(transform, match, points, y, temperatures[-1], lambdas[-1], n_iter)
+        for transform, match, points in zip(transforms, matches, warped, strict=True)
+    ]
 
 
 def _soft_correspondence(
     warped: np.ndarray, y: np.ndarray, temperature: float, config: RPMConfig, pairs: np.ndarray
 ) -> np.ndarray:
-    """Eq. (4) with the outlier row and column of Eq. (2), normalised by Sinkhorn iterations.
+    """Eq. (4) with the outlier row and column of Eq. (2), normalised by Sinkhorn iterations,
+    for a stack of warped clouds (S, N, n).
 
-    Returns (N + 1, N' + 1); rows 0..N-1 and columns 0..N'-1 sum to 1, the outlier row and
+    Returns (S, N + 1, N' + 1); rows 0..N-1 and columns 0..N'-1 sum to 1, the outlier row and
     column are free, and their shared corner is 0.
     """
-    n, m = len(warped), len(y)
-    log_k = np.empty((n + 1, m + 1))
-    log_k[:n, :m] = -cdist(warped, y, "sqeuclidean") / (2 * temperature)
-    log_k[n, :] = log_k[:, m] = -(config.outlier_distance**2) / (2 * temperature)
+    starts, n, m = len(warped), warped.shape[1], len(y)
+    log_k = np.empty((starts, n + 1, m + 1))
+    log_k[:, :n, :m] = -((warped[:, :, None, :] - y[None, None]) ** 2).sum(axis=3) / (
+        2 * temperature
+    )
+    log_k[:, n, :] = log_k[:, :, m] = -(config.outlier_distance**2) / (2 * temperature)
     # The 1/T factor of Eq. (4) is common to every entry, outliers included, and cancels under
     # the normalisation; so do per-row and per-column factors of the inlier rows and columns,
     # which are removed first to keep exp() in range.
-    log_k[:n] -= log_k[:n].max(axis=1, keepdims=True)
-    log_k[:, :m] -= log_k[:, :m].max(axis=0, keepdims=True)
+    log_k[:, :n] -= log_k[:, :n].max(axis=2, keepdims=True)
+    log_k[:, :, :m] -= log_k[:, :, :m].max(axis=1, keepdims=True)
     kernel = np.exp(np.maximum(log_k, _LOG_FLOOR))
     kernel[log_k <= _LOG_FLOOR] = 0.0
-    kernel[n, m] = 0.0
+    kernel[:, n, m] = 0.0
     if len(pairs):
-        kernel[pairs[:, 0], :] = 0.0
-        kernel[:, pairs[:, 1]] = 0.0
-        kernel[pairs[:, 0], pairs[:, 1]] = 1.0
+        kernel[:, pairs[:, 0], :] = 0.0
+        kernel[:, :, pairs[:, 1]] = 0.0
+        kernel[:, pairs[:, 0], pairs[:, 1]] = 1.0
     # Sinkhorn on the scalings: M = diag(a) K diag(b), with the outlier row's a and the outlier
-    # column's b held at 1 so that only the inlier rows and columns are normalised.
-    row_scale, column_scale = np.ones(n + 1), np.ones(m + 1)
-    inlier_rows = np.ascontiguousarray(kernel[:n])
-    inlier_columns = np.ascontiguousarray(kernel[:, :m].T)
+    # column's b held at 1 so that only the inlier rows and columns are normalised. A start
+    # stops updating once its rows are normalised to the tolerance.
+    row_scale, column_scale = np.ones((starts, n + 1)), np.ones((starts, m + 1))
+    inlier_rows = np.ascontiguousarray(kernel[:, :n])
+    inlier_columns = np.ascontiguousarray(kernel[:, :, :m].transpose(0, 2, 1))
+    active = np.ones(starts, dtype=bool)
+    rows, columns = row_scale[:, :n], column_scale[:, :m]  # views
     for _ in range(config.sinkhorn_iterations):
-        row_mass = inlier_rows @ column_scale
-        if np.abs(row_scale[:n] * row_mass - 1).max() < config.sinkhorn_tol:
+        row_mass = (inlier_rows @ column_scale[:, :, None])[:, :, 0]
+        active &= np.abs(rows * row_mass - 1).max(axis=1) >= config.sinkhorn_tol
+        if not active.any():
             break
-        row_scale[:n] = 1.0 / np.maximum(row_mass, _TINY)
-        column_scale[:m] = 1.0 / np.maximum(inlier_columns @ row_scale, _TINY)
-    return row_scale[:, None] * kernel * column_scale[None, :]
+        frozen = rows.copy() if not active.all() else None
+        rows[:] = 1.0 / np.maximum(row_mass, _TINY)
+        if frozen is not None:
+            rows[~active] = frozen[~active]
+        column_mass = (inlier_columns @ row_scale[:, :, None])[:, :, 0]
+        columns[active] = 1.0 / np.maximum(column_mass[active], _TINY)
+    return row_scale[:, :, None] * kernel * column_scale[:, None, :]
 
 
 def _soft_targets(match: np.ndarray, warped: np.ndarray, y: np.ndarray):

@@ -154,6 +154,7 @@ class TPSBasis:
     kernel_matrix: np.ndarray  # (N, N): K
     null_space: np.ndarray  # (N, N - rank): Q2
     bending_root: np.ndarray  # (N - rank, N - rank): L^T
+    design: np.ndarray  # (N, N - rank + n + 1): [K Q2, 1, U], the data rows of every fit
 
     @classmethod
     def of(cls, source: np.ndarray) -> TPSBasis:
@@ -168,7 +169,10 @@ class TPSBasis:
         projected = null_space.T @ kernel_matrix @ null_space
         values, vectors = eigh((projected + projected.T) / 2)
         bending_root = (vectors * np.sqrt(np.clip(values, 0.0, None))).T
-        return cls(source, normalisation, affine_block, kernel_matrix, null_space, bending_root)
+        design = np.hstack([kernel_matrix @ null_space, affine_block])
+        return cls(
+            source, normalisation, affine_block, kernel_matrix, null_space, bending_root, design
+        )
 
     def fit(
         self,
@@ -195,10 +199,7 @@ class TPSBasis:
         # Unknowns [gamma; delta], with W = Q2 gamma and [t; A] = [0; I] + delta, so that a
         # minimum-norm solution keeps undetermined affine directions at the identity.
         n_gamma = self.null_space.shape[1]
-        design_data = sqrt_w[:, None] * np.hstack(
-            [self.kernel_matrix @ self.null_space, self.affine_block]
-        )
-        blocks = [design_data]
+        blocks = [sqrt_w[:, None] * self.design]
         reference = np.vstack([np.zeros((1, dim)), np.eye(dim)])
         rhs = [sqrt_w[:, None] * (v - self.affine_block @ reference)]
         if lam > 0 and n_gamma > 0:
@@ -211,7 +212,11 @@ class TPSBasis:
             pull = np.zeros((dim, dim)) if affine_target is None else affine_target - np.eye(dim)
             rhs.append(np.sqrt(alpha) * pull)
         solution = lstsq(
-            np.vstack(blocks), np.vstack(rhs), cond=_RANK_TOLERANCE, lapack_driver="gelsy"
+            np.vstack(blocks),
+            np.vstack(rhs),
+            cond=_RANK_TOLERANCE,
+            lapack_driver="gelsy",
+            check_finite=False,
         )[0]
         affine = reference + solution[n_gamma:]
         return TPS(

@@ -1,0 +1,336 @@
+"""The sweep end to end: real PyBullet trials in worker processes, real files.
+
+Every simulated state costs about a second of CPU, so the 24-state smoke run happens once
+(module fixture) and the other tests run a handful of states or reuse its output.
+"""
+
+import csv
+import json
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+import pytest
+
+from benchmark.cli import main
+from benchmark.config import load_config
+from benchmark.trial import COLUMNS, STATE_COLUMNS, TIMING_COLUMNS
+
+REPO = Path(__file__).resolve().parents[2]
+SMOKE = REPO / "configs" / "smoke.toml"
+SMOKE_STATES = 24
+METHODS = ("tps-rpm", "tsm-rpm")
+ROPE_LENGTH_M = 0.40
+# One BLAS thread per process: with OpenBLAS's default threads, registrations differ from run
+# to run in the last bits (seen on 2 cores: distortion ~1e-15 relative), which would make
+# "identical rows" a matter of luck. Workers of a sweep should not share cores anyway.
+SERIAL_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def bench_command(*args: str) -> list[str]:
+    return [sys.executable, "-m", "benchmark.cli", "run", *args]
+
+
+def bench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        bench_command(*args),
+        cwd=REPO,
+        env={**os.environ, **SERIAL_BLAS},
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def read_csv(path: Path) -> tuple[list[str], list[dict]]:
+    with path.open(newline="") as file:
+        reader = csv.DictReader(file)
+        return list(reader.fieldnames or []), list(reader)
+
+
+def key(row: dict) -> tuple[int, str]:
+    return int(row["trial_id"]), row["method"]
+
+
+def without_timing(row: dict) -> dict:
+    return {column: value for column, value in row.items() if column not in TIMING_COLUMNS}
+
+
+def by_key(rows: list[dict]) -> dict[tuple[int, str], dict]:
+    return {key(row): without_timing(row) for row in rows}
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    """configs/smoke.toml through the CLI with 2 workers: the finished output folder."""
+    out = tmp_path_factory.mktemp("smoke") / "out"
+    result = bench("--config", str(SMOKE), "--out", str(out), "--workers", "2")
+    assert result.returncode == 0, result.stderr
+    return out, result
+
+
+@pytest.fixture(scope="module")
+def smoke_rows(smoke_run):
+    out, _ = smoke_run
+    return by_key(read_csv(out / "trials.csv")[1])
+
+
+def test_smoke_run_exits_0_and_reports_its_rows(smoke_run):
+    _, result = smoke_run
+
+    assert result.returncode == 0
+    assert f"{SMOKE_STATES} states x 2 methods" in result.stdout
+    assert "48 rows (ok 48)" in result.stdout
+    assert "Traceback" not in result.stderr
+
+
+def test_smoke_trials_csv_has_every_state_and_method_sorted(smoke_run):
+    out, _ = smoke_run
+
+    header, rows = read_csv(out / "trials.csv")
+
+    assert header == list(COLUMNS)
+    assert len(rows) == SMOKE_STATES * len(METHODS)
+    ids = list(load_config(SMOKE).trials)
+    assert [key(row) for row in rows] == [(t, m) for t in ids for m in METHODS]
+    bad = [(key(row), row["status"], row["error"]) for row in rows if row["status"] != "ok"]
+    assert bad == []
+    assert all(row["error"] == "" and row["task"] == "straighten" for row in rows)
+
+
+def test_smoke_states_are_those_of_their_trial_ids(smoke_run):
+    out, _ = smoke_run
+    grid = load_config(SMOKE).grid
+
+    for row in read_csv(out / "trials.csv")[1]:
+        state = grid.state(int(row["trial_id"]))
+        assert [float(row[c]) for c in STATE_COLUMNS] == [getattr(state, c) for c in STATE_COLUMNS]
+
+
+def test_tsm_rpm_never_overstretches_and_tps_rpm_sometimes_does(smoke_run):
+    out, _ = smoke_run
+    assert load_config(SMOKE).simulation.rope.length_m == pytest.approx(ROPE_LENGTH_M)
+    rows = read_csv(out / "trials.csv")[1]
+    tps = [row for row in rows if row["method"] == "tps-rpm"]
+    tsm = [row for row in rows if row["method"] == "tsm-rpm"]
+
+    for row in rows:
+        assert int(row["overstretched"]) == int(
+            float(row["max_gripper_distance_m"]) > ROPE_LENGTH_M
+        ), key(row)
+    assert all(int(row["overstretched"]) == 0 for row in tsm)
+    assert all(float(row["max_gripper_distance_m"]) <= ROPE_LENGTH_M for row in tsm)
+    assert all(int(row["severed"]) == 0 for row in tsm)
+    overstretched = sum(int(row["overstretched"]) for row in tps)
+    assert 0 < overstretched < len(tps)
+
+
+def test_smoke_measurements_are_in_range(smoke_run):
+    out, _ = smoke_run
+
+    for row in read_csv(out / "trials.csv")[1]:
+        distortion = float(row["distortion"])
+        assert math.isfinite(distortion) and distortion >= 0, key(row)
+        assert 0 < float(row["registration_s"]) < 60, key(row)
+        assert 0 < float(row["wall_s"]) < 600, key(row)
+        assert 1 <= int(row["grasp_index"]) <= 20, key(row)
+        assert int(row["sim_steps"]) > 0, key(row)
+        assert float(row["max_executed_distance_m"]) > 0, key(row)
+        assert 0 <= float(row["ik_max_error_m"]) <= 1e-3, key(row)
+        severed, frame = int(row["severed"]), int(row["severed_frame"])
+        assert (severed == 1) == (frame >= 0), key(row)
+
+
+def test_rows_csv_holds_each_row_once(smoke_run):
+    out, _ = smoke_run
+
+    header, rows = read_csv(out / "rows.csv")
+
+    assert header == list(COLUMNS)
+    keys = [key(row) for row in rows]
+    assert len(keys) == len(set(keys)) == SMOKE_STATES * len(METHODS)
+    assert by_key(rows) == by_key(read_csv(out / "trials.csv")[1])
+
+
+def test_run_json_records_config_provenance_and_statuses(smoke_run):
+    out, _ = smoke_run
+
+    info = json.loads((out / "run.json").read_text())
+
+    assert info["config"] == load_config(SMOKE).to_dict()
+    assert set(info["versions"]) >= {"tsmrpm", "numpy", "scipy", "pybullet"}
+    assert all(version != "not installed" for version in info["versions"].values())
+    head = subprocess.run(
+        ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True
+    ).stdout.strip()
+    assert re.fullmatch(r"[0-9a-f]{40}", info["git_commit"])
+    assert info["git_commit"] == head
+    assert info["machine"]["cpu_count"] == os.cpu_count()
+    started = datetime.fromisoformat(info["started"])
+    finished = datetime.fromisoformat(info["finished"])
+    assert started <= finished
+    assert info["statuses"] == {"ok": SMOKE_STATES * len(METHODS)}
+    assert info["workers"] == 2
+    assert info["trials_requested"] == info["trials_run"] == SMOKE_STATES
+
+
+def test_the_demonstration_is_saved_with_the_run(smoke_run):
+    out, _ = smoke_run
+
+    assert (out / "demos" / "straighten.npz").is_file()
+
+
+def test_one_and_two_workers_give_identical_rows(tmp_path, smoke_rows):
+    ids = (11, 1500, 4001, 7000)
+    out = tmp_path / "out"
+
+    result = bench(
+        "--config", str(SMOKE), "--out", str(out), "--workers", "1",
+        "--trials", ",".join(map(str, ids)),
+    )  # fmt: skip
+
+    assert result.returncode == 0, result.stderr
+    rows = by_key(read_csv(out / "trials.csv")[1])
+    assert list(rows) == [(t, m) for t in ids for m in METHODS]
+    for row_key, row in rows.items():
+        assert row == smoke_rows[row_key], row_key
+
+
+def data_lines(path: Path) -> int:
+    if not path.exists():
+        return 0
+    return max(path.read_bytes().count(b"\n") - 1, 0)
+
+
+def test_a_run_killed_with_sigkill_resumes_to_the_uninterrupted_rows(tmp_path, smoke_rows):
+    ids = (234, 517, 1111, 2121, 4444, 6222)
+    out = tmp_path / "out"
+    args = ["--config", str(SMOKE), "--out", str(out), "--trials", ",".join(map(str, ids))]
+    process = subprocess.Popen(
+        bench_command(*args, "--workers", "1"),
+        cwd=REPO,
+        env={**os.environ, **SERIAL_BLAS},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # its own process group: the kill reaches the workers too
+    )
+    try:
+        deadline = time.monotonic() + 300
+        while data_lines(out / "rows.csv") < 2 and process.poll() is None:
+            assert time.monotonic() < deadline, "no rows within 300 s"
+            time.sleep(0.05)
+        assert process.poll() is None, "the run finished before it could be killed"
+        os.killpg(process.pid, signal.SIGKILL)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=60)
+    assert process.returncode == -signal.SIGKILL
+    killed_at = data_lines(out / "rows.csv")
+    assert 2 <= killed_at < len(ids) * len(METHODS)
+    assert not (out / "trials.csv").exists()
+
+    result = bench(*args, "--workers", "2", "--resume")
+
+    assert result.returncode == 0, result.stderr
+    info = json.loads((out / "run.json").read_text())
+    assert info["trials_already_done"] >= 1
+    assert info["trials_already_done"] + info["trials_run"] == len(ids)
+    assert info["statuses"] == {"ok": len(ids) * len(METHODS)}
+    header, rows = read_csv(out / "trials.csv")
+    assert header == list(COLUMNS)
+    assert [key(row) for row in rows] == [(t, m) for t in ids for m in METHODS]
+    for row in rows:
+        assert without_timing(row) == smoke_rows[key(row)], key(row)
+    logged = [key(row) for row in read_csv(out / "rows.csv")[1]]
+    assert len(logged) == len(set(logged)) == len(ids) * len(METHODS)
+
+
+def copy_of(smoke_run, tmp_path) -> Path:
+    out, _ = smoke_run
+    copy = tmp_path / "out"
+    shutil.copytree(out, copy)
+    return copy
+
+
+def test_a_second_run_into_the_same_folder_needs_resume(smoke_run, tmp_path, capsys):
+    out = copy_of(smoke_run, tmp_path)
+    before = {name: (out / name).read_bytes() for name in ("rows.csv", "trials.csv", "run.json")}
+
+    code = main(["run", "--config", str(SMOKE), "--out", str(out), "--workers", "1"])
+
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("tsmrpm-bench: error: ")
+    assert "--resume" in err
+    assert "Traceback" not in err
+    assert {name: (out / name).read_bytes() for name in before} == before
+
+
+def test_resuming_a_finished_run_runs_nothing(smoke_run, tmp_path, capsys):
+    out = copy_of(smoke_run, tmp_path)
+    rows_before = (out / "rows.csv").read_bytes()
+    trials_before = (out / "trials.csv").read_bytes()
+
+    code = main(["run", "--config", str(SMOKE), "--out", str(out), "--resume"])
+
+    assert code == 0
+    assert "ran 0 states" in capsys.readouterr().out
+    assert (out / "rows.csv").read_bytes() == rows_before
+    assert (out / "trials.csv").read_bytes() == trials_before
+    info = json.loads((out / "run.json").read_text())
+    assert info["trials_run"] == 0
+    assert info["trials_already_done"] == SMOKE_STATES
+    assert info["statuses"] == {"ok": SMOKE_STATES * len(METHODS)}
+
+
+def test_resuming_with_another_config_is_refused(smoke_run, tmp_path, capsys):
+    out = copy_of(smoke_run, tmp_path)
+    rows_before = (out / "rows.csv").read_bytes()
+    other = tmp_path / "other.toml"
+    trials = ", ".join(map(str, load_config(SMOKE).trials))
+    other.write_text(f"[run]\ntrials = [{trials}]\nseed = 1\n")  # the smoke states, reseeded
+
+    code = main(["run", "--config", str(other), "--out", str(out), "--resume"])
+
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "another config" in err
+    assert "Traceback" not in err
+    assert (out / "rows.csv").read_bytes() == rows_before
+
+
+def test_a_trial_whose_planning_raises_becomes_error_rows(smoke_run, tmp_path, capsys):
+    # Dropping 99% of the observed points leaves trial 11 with the root alone: TPS-RPM needs
+    # at least 2 target points and raises ValueError.
+    config = tmp_path / "sparse.toml"
+    config.write_text("[run]\ntrials = [11]\n\n[observation]\ndrop_fraction = 0.99\n")
+    out = tmp_path / "out"
+    smoke_out, _ = smoke_run
+    # The simulation settings are the smoke run's, so its saved demonstration is reused.
+    shutil.copytree(smoke_out / "demos", out / "demos")
+
+    code = main(["run", "--config", str(config), "--out", str(out), "--workers", "1"])
+
+    assert code == 0
+    assert "2 rows (error 2)" in capsys.readouterr().out
+    header, rows = read_csv(out / "trials.csv")
+    assert header == list(COLUMNS)
+    assert [key(row) for row in rows] == [(11, m) for m in METHODS]
+    state = load_config(SMOKE).grid.state(11)
+    for row in rows:
+        assert row["status"] == "error"
+        assert row["error"].startswith("ValueError: ")
+        assert "at least 2 points" in row["error"]
+        assert [float(row[c]) for c in STATE_COLUMNS] == [getattr(state, c) for c in STATE_COLUMNS]
+        assert row["distortion"] == row["overstretched"] == row["grasp_index"] == ""
+        assert float(row["wall_s"]) >= 0
+    info = json.loads((out / "run.json").read_text())
+    assert info["statuses"] == {"error": 2}
