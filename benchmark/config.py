@@ -77,7 +77,7 @@ def load_config(path: str | Path) -> BenchConfig:
             data = tomllib.load(file)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such config file") from None
-    except (OSError, tomllib.TOMLDecodeError) as error:
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
         raise ConfigError(f"{path}: cannot read it as TOML ({error})") from None
     return parse_config(data, str(path))
 
@@ -112,7 +112,10 @@ def parse_config(data: dict, source: str = "<config>") -> BenchConfig:
     if "seed" in run:
         settings["seed"] = _integer(run["seed"], source, "run.seed", minimum=0)
     simulation = dict(data.get("simulation", {}))
-    rope = _dataclass(RopeConfig, simulation.pop("rope", {}), source, "simulation.rope")
+    rope = simulation.pop("rope", {})
+    if not isinstance(rope, dict):
+        raise ConfigError(f"{source}: [simulation.rope] must be a table")
+    rope = _dataclass(RopeConfig, rope, source, "simulation.rope")
     settings["simulation"] = _dataclass(SimConfig, simulation, source, "simulation", rope=rope)
     settings["grid"] = _grid(grid, source, settings["simulation"].rope.length_m)
     if "trials" in run:
@@ -186,6 +189,10 @@ def _grid(table: dict, source: str, rope_length_m: float) -> StateGrid:
 
 
 def _dataclass(cls, table: dict, source: str, section: str, **extra):
+    known = {f.name for f in dataclasses.fields(cls)}
+    for key in table:
+        if key not in known:
+            raise ConfigError(f"{source}: unknown key '{key}' in [{section}]")
     values = dict(extra)
     for f in dataclasses.fields(cls):
         if f.name not in table:

@@ -49,8 +49,15 @@ def _run_in_worker(trial_id: int) -> list[dict]:
     return run_state(trial_id, config, demo, scene)
 
 
+# One BLAS thread per worker: the workers already fill the cores, and threaded BLAS sums in a
+# varying order, which would make rows differ in their last digits from run to run.
+_SERIAL_BLAS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def process_pool(workers: int, config: BenchConfig, demo: Demonstration) -> Executor:
     """The default executor: `workers` spawned processes, each with its own PyBullet client."""
+    for variable in _SERIAL_BLAS:
+        os.environ[variable] = "1"  # read by the spawned workers when they start
     return ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
@@ -139,13 +146,13 @@ def run_sweep(
         _run_all(todo, config, demo, workers, executor_factory, log, progress)
     finally:
         log.close()
-    rows = read_rows(rows_path)
     wanted = set(trial_ids)
-    _write_trials(out / TRIALS, [r for r in rows if int(r["trial_id"]) in wanted])
+    rows = _write_trials(
+        out / TRIALS, [r for r in read_rows(rows_path) if int(r["trial_id"]) in wanted]
+    )
     statuses: dict[str, int] = {}
     for row in rows:
-        if int(row["trial_id"]) in wanted:
-            statuses[row["status"]] = statuses.get(row["status"], 0) + 1
+        statuses[row["status"]] = statuses.get(row["status"], 0) + 1
     info.update(
         finished=_now(),
         wall_s=time.time() - started,
@@ -209,14 +216,17 @@ def _finished_states(rows: list[dict], methods: tuple[str, ...]) -> set[int]:
     return {trial_id for trial_id, done in seen.items() if set(methods) <= done}
 
 
-def _write_trials(path: Path, rows: list[dict]) -> None:
+def _write_trials(path: Path, rows: list[dict]) -> list[dict]:
+    """Write the rows sorted by (trial_id, method), one per pair; returns them."""
     unique = {(int(r["trial_id"]), r["method"]): r for r in rows}
+    ordered = [unique[key] for key in sorted(unique)]
     temporary = path.with_suffix(".tmp")
     with temporary.open("w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=COLUMNS)
         writer.writeheader()
-        writer.writerows(unique[key] for key in sorted(unique))
+        writer.writerows(ordered)
     temporary.replace(path)
+    return ordered
 
 
 def _drop_torn_tail(path: Path) -> None:

@@ -28,10 +28,6 @@ SMOKE = REPO / "configs" / "smoke.toml"
 SMOKE_STATES = 24
 METHODS = ("tps-rpm", "tsm-rpm")
 ROPE_LENGTH_M = 0.40
-# One BLAS thread per process: with OpenBLAS's default threads, registrations differ from run
-# to run in the last bits (seen on 2 cores: distortion ~1e-15 relative), which would make
-# "identical rows" a matter of luck. Workers of a sweep should not share cores anyway.
-SERIAL_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 def bench_command(*args: str) -> list[str]:
@@ -42,7 +38,6 @@ def bench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
     return subprocess.run(
         bench_command(*args),
         cwd=REPO,
-        env={**os.environ, **SERIAL_BLAS},
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -216,7 +211,6 @@ def test_a_run_killed_with_sigkill_resumes_to_the_uninterrupted_rows(tmp_path, s
     process = subprocess.Popen(
         bench_command(*args, "--workers", "1"),
         cwd=REPO,
-        env={**os.environ, **SERIAL_BLAS},
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,  # its own process group: the kill reaches the workers too
