@@ -9,6 +9,12 @@ ORTHOGONALIZATIONS = ("svd", "cross")
 
 def nearest_rotation(matrices: np.ndarray) -> np.ndarray:
     """Proper rotations closest in the Frobenius norm (polar factor): (..., n, n) -> (..., n, n)."""
+    if matrices.shape[-2:] == (2, 2):  # the angle maximising tr(R^T A), in closed form
+        angle = np.arctan2(
+            matrices[..., 1, 0] - matrices[..., 0, 1], matrices[..., 0, 0] + matrices[..., 1, 1]
+        )
+        c, s = np.cos(angle), np.sin(angle)
+        return np.stack([np.stack([c, -s], axis=-1), np.stack([s, c], axis=-1)], axis=-2)
     left, _, right = np.linalg.svd(matrices)
     sign = np.sign(np.linalg.det(left @ right))
     left = left.copy()

@@ -275,11 +275,11 @@ def _anneal(
     correspondence update per step) but each follows exactly its own schedule."""
     basis = TPSBasis.of(x)
     transforms = list(initials)
+    warped = np.stack([transform(x) for transform in transforms])
     temperatures, lambdas = config.schedule()
     n_iter = 0
     for temperature, lam in zip(temperatures, lambdas, strict=True):
         for _ in range(config.inner_iterations):
-            warped = np.stack([transform(x) for transform in transforms])
             matches = _soft_correspondence(warped, y, temperature, config, pairs)
             for k, transform in enumerate(transforms):
                 targets, weights = _soft_targets(matches[k], warped[k], y)
@@ -290,8 +290,8 @@ def _anneal(
                     config.affine_regularization * lam,
                     nearest_rotation(transform.linear),
                 )
+                warped[k] = basis.at_source(transforms[k])
             n_iter += 1
-    warped = np.stack([transform(x) for transform in transforms])
     matches = _soft_correspondence(warped, y, temperatures[-1], config, pairs)
     return [
         _objective(transform, match, points, y, temperatures[-1], lambdas[-1], n_iter)
@@ -333,18 +333,27 @@ def _soft_correspondence(
     inlier_rows = np.ascontiguousarray(kernel[:, :n])
     inlier_columns = np.ascontiguousarray(kernel[:, :, :m].transpose(0, 2, 1))
     active = np.ones(starts, dtype=bool)
-    rows, columns = row_scale[:, :n], column_scale[:, :m]  # views
+    rows, columns = row_scale[:, :n], column_scale[:, :m]  # views, updated in place
+    row_mass, column_mass = np.empty((starts, n, 1)), np.empty((starts, m, 1))
     for _ in range(config.sinkhorn_iterations):
-        row_mass = (inlier_rows @ column_scale[:, :, None])[:, :, 0]
-        active &= np.abs(rows * row_mass - 1).max(axis=1) >= config.sinkhorn_tol
+        np.matmul(inlier_rows, column_scale[:, :, None], out=row_mass)
+        mass = row_mass[:, :, 0]
+        active &= np.abs(rows * mass - 1).max(axis=1) >= config.sinkhorn_tol
         if not active.any():
             break
-        frozen = rows.copy() if not active.all() else None
-        rows[:] = 1.0 / np.maximum(row_mass, _TINY)
-        if frozen is not None:
-            rows[~active] = frozen[~active]
-        column_mass = (inlier_columns @ row_scale[:, :, None])[:, :, 0]
-        columns[active] = 1.0 / np.maximum(column_mass[active], _TINY)
+        np.maximum(mass, _TINY, out=mass)
+        everyone = bool(active.all())
+        if everyone:
+            np.divide(1.0, mass, out=rows)
+        else:
+            rows[active] = 1.0 / mass[active]
+        np.matmul(inlier_columns, row_scale[:, :, None], out=column_mass)
+        mass = column_mass[:, :, 0]
+        np.maximum(mass, _TINY, out=mass)
+        if everyone:
+            np.divide(1.0, mass, out=columns)
+        else:
+            columns[active] = 1.0 / mass[active]
     return row_scale[:, :, None] * kernel * column_scale[:, None, :]
 
 

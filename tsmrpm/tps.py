@@ -199,24 +199,21 @@ class TPSBasis:
         # Unknowns [gamma; delta], with W = Q2 gamma and [t; A] = [0; I] + delta, so that a
         # minimum-norm solution keeps undetermined affine directions at the identity.
         n_gamma = self.null_space.shape[1]
-        blocks = [sqrt_w[:, None] * self.design]
+        bending = lam > 0 and n_gamma > 0
+        n_rows = n_points + (n_gamma if bending else 0) + (dim if alpha > 0 else 0)
+        design = np.zeros((n_rows, n_gamma + dim + 1))
+        rhs = np.zeros((n_rows, dim))
         reference = np.vstack([np.zeros((1, dim)), np.eye(dim)])
-        rhs = [sqrt_w[:, None] * (v - self.affine_block @ reference)]
-        if lam > 0 and n_gamma > 0:
-            blocks.append(
-                np.hstack([np.sqrt(lam) * self.bending_root, np.zeros((n_gamma, dim + 1))])
-            )
-            rhs.append(np.zeros((n_gamma, dim)))
+        design[:n_points] = sqrt_w[:, None] * self.design
+        rhs[:n_points] = sqrt_w[:, None] * (v - self.affine_block @ reference)
+        if bending:
+            design[n_points : n_points + n_gamma, :n_gamma] = np.sqrt(lam) * self.bending_root
         if alpha > 0:
-            blocks.append(np.hstack([np.zeros((dim, n_gamma + 1)), np.sqrt(alpha) * np.eye(dim)]))
+            design[n_rows - dim :, n_gamma + 1 :] = np.sqrt(alpha) * np.eye(dim)
             pull = np.zeros((dim, dim)) if affine_target is None else affine_target - np.eye(dim)
-            rhs.append(np.sqrt(alpha) * pull)
+            rhs[n_rows - dim :] = np.sqrt(alpha) * pull
         solution = lstsq(
-            np.vstack(blocks),
-            np.vstack(rhs),
-            cond=_RANK_TOLERANCE,
-            lapack_driver="gelsy",
-            check_finite=False,
+            design, rhs, cond=_RANK_TOLERANCE, lapack_driver="gelsy", check_finite=False
         )[0]
         affine = reference + solution[n_gamma:]
         return TPS(
@@ -227,6 +224,15 @@ class TPSBasis:
             shift=norm.shift,
             scale=norm.scale,
         )
+
+    def at_source(self, transform: TPS) -> np.ndarray:
+        """f(source) for a `transform` returned by :meth:`fit` (its kernel values are K)."""
+        norm = self.normalisation
+        u = (self.source - norm.shift) / norm.scale
+        warped = (
+            u @ transform.linear + transform.translation + self.kernel_matrix @ transform.weights
+        )
+        return norm.shift + norm.scale * warped
 
 
 def fit_tps(

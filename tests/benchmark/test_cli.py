@@ -2,6 +2,7 @@ import subprocess
 import sys
 
 import pandas as pd
+import pytest
 
 from benchmark.cli import main
 
@@ -31,7 +32,10 @@ def test_registration_quality_writes_rows_and_a_summary(tmp_path, capsys):
 
 
 def test_bad_every_is_refused(capsys):
-    assert main(["registration-quality", "--every", "0"]) == 2
+    with pytest.raises(SystemExit) as exit:
+        main(["registration-quality", "--every", "0"])
+
+    assert exit.value.code == 2
     assert "--every" in capsys.readouterr().err
 
 

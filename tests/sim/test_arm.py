@@ -1,8 +1,9 @@
 import numpy as np
+import pybullet as p
 import pytest
 
 from benchmark.grid import PAPER_GRID, StateGrid
-from sim.arm import HOME, downward_orientation
+from sim.arm import HOME, _downward_quaternion, downward_orientation
 from sim.scene import Scene, root_frame
 
 
@@ -58,3 +59,9 @@ def test_downward_orientation_points_the_approach_axis_down():
     np.testing.assert_allclose(rotation[:, 2], [0, 0, -1])
     np.testing.assert_allclose(rotation[:, 0], [np.cos(0.3), np.sin(0.3), 0])
     assert np.linalg.det(rotation) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("yaw", [-3.0, -0.7, 0.0, 0.3, 1.9, 3.1])
+def test_the_ik_target_quaternion_is_the_downward_orientation(yaw):
+    matrix = np.reshape(p.getMatrixFromQuaternion(_downward_quaternion(yaw)), (3, 3))
+    np.testing.assert_allclose(matrix, downward_orientation(yaw), atol=1e-12)

@@ -5,6 +5,7 @@ from hypothesis import strategies as st
 from scipy.interpolate import RBFInterpolator
 
 from tsmrpm import fit_tps
+from tsmrpm.tps import TPSBasis
 
 
 def spread_points(rng, count, dim):
@@ -166,3 +167,13 @@ def test_affine_regularization_pulls_the_linear_part_to_the_identity():
 
     np.testing.assert_allclose(free.linear, 3 * np.eye(2), atol=1e-9)
     assert np.linalg.norm(pulled.linear - np.eye(2)) < np.linalg.norm(free.linear - np.eye(2))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_basis_evaluates_its_fits_at_the_source_like_the_spline_does(dim):
+    rng = np.random.default_rng(dim)
+    source = rng.normal(size=(12, dim))
+    basis = TPSBasis.of(source)
+    fit = basis.fit(source + 0.1 * rng.normal(size=source.shape), 0.05)
+
+    np.testing.assert_allclose(basis.at_source(fit), fit(source), atol=1e-12)

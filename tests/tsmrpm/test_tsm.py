@@ -194,3 +194,24 @@ def test_tangent_variant_refuses_3d_curves():
     curve = random_curve(rng, 10, dim=3)
     with pytest.raises(ValueError, match="planar"):
         tsm_transfer(curve[None], curve, 5, variant="tangent")
+
+
+def test_a_shared_registration_gives_the_same_transfer_as_registering_again():
+    demo, test = straightening_demo(), l_rope(0.12, 120.0)
+    alone = tsm_transfer(demo, test, 20)
+    registration = tps_transfer(demo[0], test, demo[:, 20]).registration
+
+    shared = tsm_transfer(demo, test, 20, registration=registration)
+
+    assert shared.registration is registration and shared.grasp_index == alone.grasp_index
+    np.testing.assert_allclose(shared.shapes, alone.shapes, atol=1e-12)
+
+
+def test_a_registration_of_other_clouds_is_refused():
+    demo = straightening_demo()
+    other = tps_transfer(demo[0][:15], l_rope(0.12, 120.0), demo[:, 14]).registration
+
+    with pytest.raises(ValueError, match="registration"):
+        tsm_transfer(demo, l_rope(0.12, 120.0), 20, registration=other)
+    with pytest.raises(ValueError, match="registration"):
+        tsm_transfer(demo, l_rope(0.12, 120.0), 20, variant="tangent", registration=other)
