@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from benchmark.grid import PAPER_GRID
+from benchmark.methods import METHODS
 
 DEFAULT_CONFIG = Path("configs/paper.toml")
 
@@ -99,6 +100,46 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from benchmark.report import ReportError, write_report
+
+    try:
+        written = write_report(args.out)
+    except ReportError as error:
+        print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
+        return 2
+    print((args.out / "report.md").read_text().split("## Table I")[0].strip())
+    print(f"wrote {len(written)} files into {args.out}")
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from benchmark.config import ConfigError, load_config
+    from benchmark.show import show
+
+    try:
+        config = load_config(args.config)
+        config.grid.state(args.trial)
+    except (ConfigError, ValueError) as error:
+        print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory() as scratch:
+        demos = args.demos or Path(scratch)
+        try:
+            result = show(config, demos, args.trial, args.method, args.gui, args.gif, args.png)
+        except ValueError as error:
+            print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
+            return 2
+    for key, value in result.row.items():
+        print(f"{key:24s} {value}")
+    for path in (args.gif, args.png):
+        if path:
+            print(f"wrote {path}")
+    return 0
+
+
 def _registration_quality(args: argparse.Namespace) -> int:
     from benchmark.registration_quality import measure, summarize
 
@@ -176,6 +217,33 @@ def build_parser() -> argparse.ArgumentParser:
         "--dry-run", action="store_true", help="write OUT/states.csv and count the trials"
     )
     run.set_defaults(handler=_run)
+
+    report = commands.add_parser(
+        "report",
+        help="Table I, figures and report.md of a finished run",
+        description=(
+            "Read OUT/trials.csv (and OUT/run.json, OUT/demos/) and write table1.md, "
+            "table1.csv, figures/*.png and report.md into OUT."
+        ),
+    )
+    report.add_argument("out", type=Path, help="the run's output folder")
+    report.set_defaults(handler=_report)
+
+    show = commands.add_parser(
+        "show",
+        help="replay one trial in the GUI, or headless into a GIF or a PNG strip",
+        description="Run one trial of a config again and print its row.",
+    )
+    show.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="TOML config")
+    show.add_argument("--trial", type=int, required=True, help="trial id")
+    show.add_argument("--method", choices=sorted(METHODS), default="tsm-rpm")
+    show.add_argument("--gui", action="store_true", help="in the PyBullet GUI (needs a display)")
+    show.add_argument("--gif", type=Path, help="write an animated GIF (TinyRenderer)")
+    show.add_argument("--png", type=Path, help="write a strip of frames as PNG")
+    show.add_argument(
+        "--demos", type=Path, help="folder of saved demonstrations (default: record one)"
+    )
+    show.set_defaults(handler=_show)
 
     quality = commands.add_parser(
         "registration-quality",

@@ -58,6 +58,26 @@ class BenchConfig:
         """Plain data (for run.json), every value resolved."""
         return _plain(dataclasses.asdict(self))
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> BenchConfig:
+        """The inverse of :meth:`to_dict` (e.g. the config saved in a run's run.json)."""
+        simulation = dict(data["simulation"])
+        rope = RopeConfig(**simulation.pop("rope"))
+        for name in ("root_arm_base", "free_arm_base"):
+            simulation[name] = tuple(simulation[name])
+        return cls(
+            task=data["task"],
+            methods=tuple(data["methods"]),
+            seed=data["seed"],
+            trials=None if data["trials"] is None else tuple(data["trials"]),
+            grid=StateGrid(**{name: tuple(values) for name, values in data["grid"].items()}),
+            demo_frames=data["demo_frames"],
+            noise_std_m=data["noise_std_m"],
+            drop_fraction=data["drop_fraction"],
+            registration=RPMConfig(**data["registration"]),
+            simulation=SimConfig(rope=rope, **simulation),
+        )
+
 
 _SECTIONS = {
     "run": {"task", "methods", "seed", "trials"},

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import time
 import traceback
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from benchmark.config import BenchConfig
 from benchmark.demonstration import Demonstration, shaft_position
 from benchmark.grid import RopeState
 from benchmark.methods import Plan, make_plans, max_gripper_distance
-from sim.execute import execute
+from sim.execute import Execution, execute
 from sim.scene import Scene
 from tsmrpm import shape_distortion
 
@@ -77,7 +78,9 @@ def run_state(trial_id: int, config: BenchConfig, demo: Demonstration, scene: Sc
     for method in config.methods:
         method_started = time.perf_counter()
         try:
-            row = _execute(base, method, plans[method], state, observed, kept, demo, config, scene)
+            row, _ = _execute(
+                base, method, plans[method], state, observed, kept, demo, config, scene
+            )
         except Exception as error:  # noqa: BLE001 - a failed trial is a row
             row = _row(base, method, status="error", error=_message(error))
         row["wall_s"] = time.perf_counter() - method_started + planning_s / len(config.methods)
@@ -85,7 +88,42 @@ def run_state(trial_id: int, config: BenchConfig, demo: Demonstration, scene: Sc
     return rows
 
 
-def _execute(base, method, plan: Plan, state, observed, kept, demo, config, scene) -> dict:
+@dataclass(frozen=True)
+class Replay:
+    """One trial run again with everything it produced: its row, the method's plan, the
+    execution (with the rope at every frame) and the observed cloud."""
+
+    row: dict
+    plan: Plan
+    execution: Execution
+    observed: np.ndarray
+
+
+def replay(
+    trial_id: int,
+    method: str,
+    config: BenchConfig,
+    demo: Demonstration,
+    scene: Scene,
+    on_tick: Callable[[], None] | None = None,
+) -> Replay:
+    """Run one (state, method) trial as the sweep does; exceptions propagate."""
+    state = config.grid.state(trial_id)
+    base = {"trial_id": trial_id, "task": config.task, "method": method}
+    base.update({column: getattr(state, column) for column in STATE_COLUMNS})
+    started = time.perf_counter()
+    observed, kept = observe(state, trial_id, config)
+    plan = make_plans((method,), demo, observed, config.registration)[method]
+    row, execution = _execute(
+        base, method, plan, state, observed, kept, demo, config, scene, on_tick
+    )
+    row["wall_s"] = time.perf_counter() - started
+    return Replay(row=row, plan=plan, execution=execution, observed=observed)
+
+
+def _execute(
+    base, method, plan: Plan, state, observed, kept, demo, config, scene, on_tick=None
+) -> tuple[dict, Execution]:
     root_pose = (state.p0_x_m, state.p0_y_m, np.radians(state.theta0_deg))
     rope = config.simulation.rope
     nodes = state.nodes(rope.length_m, rope.segments)
@@ -99,6 +137,7 @@ def _execute(base, method, plan: Plan, state, observed, kept, demo, config, scen
         plan.waypoints,
         plan.yaws,
         shaft_xy=None if shaft is None else tuple(shaft),
+        on_tick=on_tick,
     )
     distortion = float("nan")
     if result.status == "ok":
@@ -107,7 +146,7 @@ def _execute(base, method, plan: Plan, state, observed, kept, demo, config, scen
             _to_root_frame(result.final_nodes[:, :2], root_pose),
             replace(config.registration, rotation_starts=1),
         )
-    return _row(
+    row = _row(
         base,
         method,
         registration_s=plan.registration_s,
@@ -123,6 +162,7 @@ def _execute(base, method, plan: Plan, state, observed, kept, demo, config, scen
         status=result.status,
         error=result.error,
     )
+    return row, result
 
 
 def _row(base: dict, method: str, **values) -> dict:

@@ -9,6 +9,7 @@ rope's `tensile_limit_n`: the free grasp lets go and the arm stops.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,8 +79,9 @@ class Execution:
 class _Run:
     """The mutable state of one execution in a freshly built scene."""
 
-    def __init__(self, scene: Scene):
+    def __init__(self, scene: Scene, on_tick: Callable[[], None] | None = None):
         self.scene = scene
+        self.on_tick = on_tick
         self.distances: list[float] = []
         self.ik_error = 0.0
         self.severed_frame = -1
@@ -179,6 +181,8 @@ class _Run:
         """Step the physics once; check health and stretch. Returns an error or None."""
         scene, config = self.scene, self.scene.config
         scene.step()
+        if self.on_tick is not None:
+            self.on_tick()
         distance = float(np.linalg.norm(scene.free_arm.tcp_position() - self.root_tcp))
         self.distances.append(distance)
         nodes, speed = scene.rope.nodes_and_speed()
@@ -222,6 +226,7 @@ def execute(
     waypoints: np.ndarray,
     yaws: np.ndarray | None = None,
     shaft_xy: tuple[float, float] | None = None,
+    on_tick: Callable[[], None] | None = None,
 ) -> Execution:
     """Run one plan from a fresh build of `scene`.
 
@@ -240,12 +245,16 @@ def execute(
         rope's segment at the grasp node, held).
     shaft_xy : (x, y), optional
         Where to stand the shaft.
+    on_tick : callable, optional
+        Called after every physics step (e.g. to render frames of a replay).
     """
     waypoints = _checked_waypoints(waypoints, yaws, grasp_index, scene.config.rope.segments)
     scene.build(nodes, root_pose, shaft_xy)
-    run = _Run(scene)
+    run = _Run(scene, on_tick)
     for _ in range(run.settle_ticks):  # the rope comes to rest on the table before the grasp
         scene.step()
+        if on_tick is not None:
+            on_tick()
     start = scene.rope.nodes()
     if waypoints.shape[1] == 2:
         waypoints = np.column_stack([waypoints, np.full(len(waypoints), start[0, 2])])

@@ -17,14 +17,16 @@ def snapshot(
     view: str = "top",
     width: int = 320,
     height: int = 240,
+    distance: float | None = None,
 ) -> np.ndarray:
     """An RGB image (height, width, 3) of the scene around `target`, from above or in
-    perspective."""
+    perspective, the camera `distance` metres away (default 1.2 from above, 1.4 in
+    perspective)."""
     if view not in VIEWS:
         raise ValueError(f"Expected `view` in {VIEWS}, got {view!r}.")
     if view == "top":
         view_matrix = p.computeViewMatrix(
-            cameraEyePosition=[target[0], target[1], target[2] + 1.2],
+            cameraEyePosition=[target[0], target[1], target[2] + (distance or 1.2)],
             cameraTargetPosition=list(target),
             cameraUpVector=[0, 1, 0],
             physicsClientId=client,
@@ -32,7 +34,7 @@ def snapshot(
     else:
         view_matrix = p.computeViewMatrixFromYawPitchRoll(
             cameraTargetPosition=list(target),
-            distance=1.4,
+            distance=distance or 1.4,
             yaw=30.0,
             pitch=-35.0,
             roll=0.0,

@@ -1,7 +1,7 @@
 """The sweep end to end: real PyBullet trials in worker processes, real files.
 
 Every simulated state costs about a second of CPU, so the 24-state smoke run happens once
-(module fixture) and the other tests run a handful of states or reuse its output.
+(a session fixture in conftest.py) and the other tests run a handful of states or reuse its output.
 """
 
 import csv
@@ -12,7 +12,6 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from datetime import datetime
 from pathlib import Path
@@ -22,26 +21,11 @@ import pytest
 from benchmark.cli import main
 from benchmark.config import load_config
 from benchmark.trial import COLUMNS, STATE_COLUMNS, TIMING_COLUMNS
+from tests.benchmark.runs import REPO, SMOKE, bench, bench_command
 
-REPO = Path(__file__).resolve().parents[2]
-SMOKE = REPO / "configs" / "smoke.toml"
 SMOKE_STATES = 24
 METHODS = ("tps-rpm", "tsm-rpm")
 ROPE_LENGTH_M = 0.40
-
-
-def bench_command(*args: str) -> list[str]:
-    return [sys.executable, "-m", "benchmark.cli", "run", *args]
-
-
-def bench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        bench_command(*args),
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
 
 
 def read_csv(path: Path) -> tuple[list[str], list[dict]]:
@@ -60,15 +44,6 @@ def without_timing(row: dict) -> dict:
 
 def by_key(rows: list[dict]) -> dict[tuple[int, str], dict]:
     return {key(row): without_timing(row) for row in rows}
-
-
-@pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory):
-    """configs/smoke.toml through the CLI with 2 workers: the finished output folder."""
-    out = tmp_path_factory.mktemp("smoke") / "out"
-    result = bench("--config", str(SMOKE), "--out", str(out), "--workers", "2")
-    assert result.returncode == 0, result.stderr
-    return out, result
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,18 @@
+"""Running `tsmrpm-bench run` as a user does: a subprocess from the repository's root."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+SMOKE = REPO / "configs" / "smoke.toml"
+
+
+def bench_command(*args: str) -> list[str]:
+    return [sys.executable, "-m", "benchmark.cli", "run", *args]
+
+
+def bench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        bench_command(*args), cwd=REPO, capture_output=True, text=True, timeout=timeout
+    )
