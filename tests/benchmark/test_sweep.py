@@ -13,6 +13,7 @@ import shutil
 import signal
 import subprocess
 import time
+from concurrent.futures import ProcessPoolExecutor
 from datetime import datetime
 from pathlib import Path
 
@@ -20,8 +21,9 @@ import pytest
 
 from benchmark.cli import main
 from benchmark.config import load_config
+from benchmark.sweep import process_pool, run_sweep
 from benchmark.trial import COLUMNS, STATE_COLUMNS, TIMING_COLUMNS
-from tests.benchmark.runs import REPO, SMOKE, bench, bench_command
+from tests.benchmark.runs import CRASHING_TRIAL, REPO, SMOKE, bench, bench_command, run_or_die
 
 SMOKE_STATES = 24
 METHODS = ("tps-rpm", "tsm-rpm")
@@ -303,3 +305,28 @@ def test_a_trial_whose_planning_raises_becomes_error_rows(smoke_run, tmp_path, c
         assert float(row["wall_s"]) >= 0
     info = json.loads((out / "run.json").read_text())
     assert info["statuses"] == {"error": 2}
+
+
+def _dying_worker_pool(workers, config, demo):
+    """The sweep's process pool, running `run_or_die` in place of the worker task."""
+    pool = process_pool(workers, config, demo)
+    pool.submit = lambda task, *args: ProcessPoolExecutor.submit(pool, run_or_die, *args)
+    return pool
+
+
+def test_a_worker_that_dies_costs_only_its_trial(smoke_run, smoke_rows, tmp_path):
+    config = load_config(SMOKE)
+    ids = [11, CRASHING_TRIAL, 4001]
+    out = tmp_path / "out"
+    shutil.copytree(smoke_run[0] / "demos", out / "demos")
+
+    info = run_sweep(config, out, ids, workers=2, executor_factory=_dying_worker_pool)
+
+    rows = read_csv(out / "trials.csv")[1]
+    assert [key(row) for row in rows] == [(t, m) for t in ids for m in METHODS]
+    for row in rows:
+        if int(row["trial_id"]) == CRASHING_TRIAL:
+            assert row["status"] == "error" and "worker process died" in row["error"]
+        else:
+            assert without_timing(row) == smoke_rows[key(row)]
+    assert info["statuses"] == {"ok": 4, "error": 2}
