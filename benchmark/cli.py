@@ -88,7 +88,7 @@ def _run(args: argparse.Namespace) -> int:
         info = run_sweep(
             config, args.out, ids, args.workers, resume=args.resume, progress=_Progress()
         )
-    except (FileExistsError, ValueError) as error:
+    except (OSError, RuntimeError, ValueError) as error:
         print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
         return 2
     statuses = ", ".join(f"{k} {v}" for k, v in sorted(info["statuses"].items()))
@@ -129,7 +129,7 @@ def _show(args: argparse.Namespace) -> int:
         demos = args.demos or Path(scratch)
         try:
             result = show(config, demos, args.trial, args.method, args.gui, args.gif, args.png)
-        except ValueError as error:
+        except (OSError, RuntimeError, ValueError) as error:
             print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
             return 2
     for key, value in result.row.items():

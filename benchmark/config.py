@@ -22,13 +22,12 @@ from typing import Any
 
 import numpy as np
 
+from benchmark.demonstration import TASKS
 from benchmark.grid import StateGrid
 from benchmark.methods import METHODS
 from sim.config import SimConfig
 from sim.rope import RopeConfig
 from tsmrpm import RPMConfig
-
-TASKS = ("straighten", "wind")
 
 
 class ConfigError(ValueError):
@@ -104,6 +103,20 @@ def load_config(path: str | Path) -> BenchConfig:
 
 def parse_config(data: dict, source: str = "<config>") -> BenchConfig:
     """Validate TOML data (as from tomllib) into a BenchConfig."""
+    _check_keys(data, source)
+    simulation = _simulation(data.get("simulation", {}), source)
+    grid = _grid(data.get("grid", {}), source, simulation.rope.length_m)
+    return BenchConfig(
+        **_run(data.get("run", {}), source, len(grid)),
+        grid=grid,
+        **_demonstration(data.get("demonstration", {}), source),
+        **_observation(data.get("observation", {}), source),
+        registration=_dataclass(RPMConfig, data.get("registration", {}), source, "registration"),
+        simulation=simulation,
+    )
+
+
+def _check_keys(data: dict, source: str) -> None:
     for section, values in data.items():
         if section not in _SECTIONS:
             raise ConfigError(
@@ -113,13 +126,14 @@ def parse_config(data: dict, source: str = "<config>") -> BenchConfig:
         if not isinstance(values, dict):
             raise ConfigError(f"{source}: [{section}] must be a table")
         for key in values:
-            if key not in _SECTIONS[section] and not (section == "simulation" and key == "rope"):
+            if key not in _SECTIONS[section]:
                 raise ConfigError(f"{source}: unknown key '{key}' in [{section}]")
-    run, grid = data.get("run", {}), data.get("grid", {})
-    demo, observation = data.get("demonstration", {}), data.get("observation", {})
+
+
+def _run(run: dict, source: str, grid_size: int) -> dict[str, Any]:
     settings: dict[str, Any] = {}
     if "task" in run:
-        settings["task"] = _choice(run["task"], TASKS, source, "run.task")
+        settings["task"] = _choice(run["task"], tuple(TASKS), source, "run.task")
     if "methods" in run:
         methods = run["methods"]
         if not isinstance(methods, list) or not methods:
@@ -131,28 +145,30 @@ def parse_config(data: dict, source: str = "<config>") -> BenchConfig:
         settings["methods"] = tuple(methods)
     if "seed" in run:
         settings["seed"] = _integer(run["seed"], source, "run.seed", minimum=0)
-    simulation = dict(data.get("simulation", {}))
-    rope = simulation.pop("rope", {})
-    if not isinstance(rope, dict):
-        raise ConfigError(f"{source}: [simulation.rope] must be a table")
-    rope = _dataclass(RopeConfig, rope, source, "simulation.rope")
-    settings["simulation"] = _dataclass(SimConfig, simulation, source, "simulation", rope=rope)
-    settings["grid"] = _grid(grid, source, settings["simulation"].rope.length_m)
     if "trials" in run:
         trials = run["trials"]
         if not isinstance(trials, list) or not trials:
             raise ConfigError(f"{source}: run.trials must be a non-empty list of trial ids")
         ids = [_integer(t, source, "run.trials", minimum=0) for t in trials]
-        if max(ids) >= len(settings["grid"]):
+        if max(ids) >= grid_size:
             raise ConfigError(
-                f"{source}: run.trials has id {max(ids)}, but the grid has "
-                f"{len(settings['grid'])} states (ids 0 to {len(settings['grid']) - 1})"
+                f"{source}: run.trials has id {max(ids)}, but the grid has {grid_size} states "
+                f"(ids 0 to {grid_size - 1})"
             )
         if len(set(ids)) != len(ids):
             raise ConfigError(f"{source}: run.trials lists a trial id twice")
         settings["trials"] = tuple(sorted(ids))
-    if "frames" in demo:
-        settings["demo_frames"] = _integer(demo["frames"], source, "demonstration.frames", 2)
+    return settings
+
+
+def _demonstration(demo: dict, source: str) -> dict[str, Any]:
+    if "frames" not in demo:
+        return {}
+    return {"demo_frames": _integer(demo["frames"], source, "demonstration.frames", 2)}
+
+
+def _observation(observation: dict, source: str) -> dict[str, Any]:
+    settings: dict[str, Any] = {}
     if "noise_std_m" in observation:
         settings["noise_std_m"] = _number(
             observation["noise_std_m"], source, "observation.noise_std_m", 0.0
@@ -164,10 +180,16 @@ def parse_config(data: dict, source: str = "<config>") -> BenchConfig:
                 f"{source}: observation.drop_fraction must be below 1, got {fraction}"
             )
         settings["drop_fraction"] = fraction
-    settings["registration"] = _dataclass(
-        RPMConfig, data.get("registration", {}), source, "registration"
-    )
-    return BenchConfig(**settings)
+    return settings
+
+
+def _simulation(table: dict, source: str) -> SimConfig:
+    simulation = dict(table)
+    rope = simulation.pop("rope", {})
+    if not isinstance(rope, dict):
+        raise ConfigError(f"{source}: [simulation.rope] must be a table")
+    rope = _dataclass(RopeConfig, rope, source, "simulation.rope")
+    return _dataclass(SimConfig, simulation, source, "simulation", rope=rope)
 
 
 def _grid(table: dict, source: str, rope_length_m: float) -> StateGrid:

@@ -8,6 +8,7 @@ frame's waypoint; frame 0 is the rope as grasped.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -77,15 +78,29 @@ class Demonstration:
             return demo, json.loads(str(data["settings"]))
 
 
-def training_state(task: str) -> RopeState:
-    """The training rope of a task."""
-    return WIND_TRAINING_STATE if task == "wind" else TRAINING_STATE
+@dataclass(frozen=True)
+class TeacherPath:
+    """The scripted teacher's free-end waypoints (frames, 2) and gripper yaws (frames,)."""
+
+    waypoints: np.ndarray
+    yaws: np.ndarray
+
+
+@dataclass(frozen=True)
+class Task:
+    """A manipulation task: its training rope, whether a shaft stands beside the rope (in
+    training and at test), and the teacher's path for a number of frames."""
+
+    name: str
+    training_state: RopeState
+    has_shaft: bool
+    teacher: Callable[[int, SimConfig], TeacherPath]
 
 
 def shaft_position(task: str, nodes: np.ndarray, config: SimConfig) -> np.ndarray | None:
     """Where the shaft stands for a rope lying at `nodes` (planar, root first); None for tasks
     without one. It touches the rope's left side at the middle node, in training and at test."""
-    if task != "wind":
+    if not TASKS[task].has_shaft:
         return None
     middle = len(nodes) // 2
     tangent = nodes[middle + 1] - nodes[middle - 1]
@@ -93,23 +108,26 @@ def shaft_position(task: str, nodes: np.ndarray, config: SimConfig) -> np.ndarra
     return nodes[middle] + (config.shaft_radius_m + config.rope.radius_m) * normal
 
 
-def teacher_waypoints(task: str, frames: int, config: SimConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The teacher's free-end waypoints (frames, 2) and gripper yaws (frames,)."""
+def _straighten(frames: int, config: SimConfig) -> TeacherPath:
+    """Open the L's corner from theta_c to 180 deg, keeping the far side straight, but never
+    take the free end farther from the root than STRAIGHTEN_REACH of the rope's length."""
+    length, state = config.rope.length_m, TRAINING_STATE
+    t = np.linspace(0.0, 1.0, frames)
+    heading = np.radians(180.0 - state.theta_c_deg) * (1.0 - t)
+    side = length - state.l0_m
+    ends = np.column_stack([state.l0_m + side * np.cos(heading), side * np.sin(heading)])
+    reach = np.linalg.norm(ends, axis=1)
+    ends *= np.minimum(1.0, STRAIGHTEN_REACH * length / reach)[:, None]
+    return TeacherPath(waypoints=ends, yaws=heading)
+
+
+def _wind(frames: int, config: SimConfig) -> TeacherPath:
+    """Swing the free end about the shaft until the far half has wrapped a quarter turn around
+    it (the rope leaves the shaft's side heading +y), keeping 5 mm of slack."""
     length = config.rope.length_m
     t = np.linspace(0.0, 1.0, frames)
-    if task == "straighten":
-        # Open the L's corner from theta_c to 180 deg, keeping the far side straight.
-        state = TRAINING_STATE
-        heading = np.radians(180.0 - state.theta_c_deg) * (1.0 - t)
-        side = length - state.l0_m
-        ends = np.column_stack([state.l0_m + side * np.cos(heading), side * np.sin(heading)])
-        reach = np.linalg.norm(ends, axis=1)
-        ends *= np.minimum(1.0, STRAIGHTEN_REACH * length / reach)[:, None]
-        return ends, heading
-    # Wind: swing the free end about the shaft until the far half has wrapped a quarter turn
-    # around it (the rope leaves the shaft's side heading +y), keeping 5 mm of slack.
-    state = training_state(task)
-    centre = shaft_position(task, state.nodes(length, config.rope.segments), config)
+    nodes = WIND_TRAINING_STATE.nodes(length, config.rope.segments)
+    centre = shaft_position("wind", nodes, config)
     wrap = config.shaft_radius_m + config.rope.radius_m
     start = np.array([length / 2, -centre[1]])
     end = np.array([wrap, length / 2 - np.pi / 2 * wrap])
@@ -118,23 +136,31 @@ def teacher_waypoints(task: str, frames: int, config: SimConfig) -> tuple[np.nda
     )
     reach = np.linalg.norm(start) + t * (np.linalg.norm(end) - np.linalg.norm(start)) - 0.005
     ends = centre + reach[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
-    return ends, np.radians(90.0) * t
+    return TeacherPath(waypoints=ends, yaws=np.radians(90.0) * t)
+
+
+TASKS = {
+    task.name: task
+    for task in (
+        Task("straighten", TRAINING_STATE, has_shaft=False, teacher=_straighten),
+        Task("wind", WIND_TRAINING_STATE, has_shaft=True, teacher=_wind),
+    )
+}
 
 
 def record(task: str, frames: int, scene: Scene) -> Demonstration:
     """Perform `task` on its training rope in `scene`; raises RuntimeError if it fails."""
     config = scene.config
-    state = training_state(task)
-    nodes = state.nodes(config.rope.length_m, config.rope.segments)
-    waypoints, yaws = teacher_waypoints(task, frames, config)
+    nodes = TASKS[task].training_state.nodes(config.rope.length_m, config.rope.segments)
+    path = TASKS[task].teacher(frames, config)
     shaft = shaft_position(task, nodes, config)
     result = execute(
         scene,
         nodes,
         (0.0, 0.0, 0.0),
         config.rope.segments,
-        waypoints,
-        yaws,
+        path.waypoints,
+        path.yaws,
         shaft_xy=None if shaft is None else tuple(shaft),
     )
     if result.status != "ok" or result.severed or len(result.frame_nodes) != frames:

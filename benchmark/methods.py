@@ -12,7 +12,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from tsmrpm import RPMConfig, tps_rpm, tsm_transfer
+from benchmark.demonstration import Demonstration
+from tsmrpm import Registration, RPMConfig, tps_rpm, tsm_transfer
 from tsmrpm.transfer import warp_poses
 
 
@@ -60,56 +61,74 @@ class Plan:
     registration_s: float
 
 
-def make_plans(methods, demo, observed: np.ndarray, config: RPMConfig) -> dict[str, Plan]:
-    """A plan per method name for the observed test cloud (planar, root first)."""
+def make_plans(
+    methods: tuple[str, ...], demo: Demonstration, observed: np.ndarray, config: RPMConfig
+) -> dict[str, Plan | Exception]:
+    """A plan per method name for the observed test cloud (N', 2), root first; a method that
+    fails gets the exception instead, and the others still get their plans."""
     train = demo.nodes[:, :, :2]
-    registrations = {}
-    plans = {}
+    registrations: dict[bool, tuple[Registration, float] | Exception] = {}
+    plans: dict[str, Plan | Exception] = {}
     for name in methods:
         method = METHODS[name]
         pairs = [(0, 0)] if method.anchored else None
         shared = method.transfer == "tps" or method.variant == "cartesian"
         if shared and method.anchored not in registrations:
             started = time.perf_counter()
-            registration = tps_rpm(train[0], observed, config, fixed_pairs=pairs)
-            registrations[method.anchored] = (registration, time.perf_counter() - started)
-        started = time.perf_counter()
-        if method.transfer == "tps":
-            registration, seconds = registrations[method.anchored]
-            warped = warp_poses(registration, demo.tcp_positions, demo.tcp_rotations)
-            waypoints = warped.positions
-            yaws = np.arctan2(warped.rotations[:, 1, 0], warped.rotations[:, 0, 0])
-            grasp = int(np.argmin(np.linalg.norm(observed - waypoints[0, :2], axis=1)))
-        else:
-            registration, seconds = registrations.get(method.anchored, (None, 0.0))
-            transfer = tsm_transfer(
-                train,
-                observed,
-                demo.grasp_index,
-                config=replace(config, rotation_starts=1),  # used by the tangent variant only
-                variant=method.variant,
-                fixed_pairs=pairs if registration is None else None,
-                registration=registration,
-            )
-            heights = demo.tcp_positions[:, 2:]
-            waypoints = np.hstack([transfer.positions, heights])
-            yaws = np.arctan2(transfer.rotations[:, 1, 0], transfer.rotations[:, 0, 0])
-            grasp = transfer.grasp_index
-        seconds += time.perf_counter() - started
-        plans[name] = Plan(grasp, waypoints, _unwrapped(yaws), seconds)
+            try:
+                registration = tps_rpm(train[0], observed, config, fixed_pairs=pairs)
+                registrations[method.anchored] = (registration, time.perf_counter() - started)
+            except Exception as error:  # noqa: BLE001 - every method sharing it fails
+                registrations[method.anchored] = error
+        try:
+            plans[name] = _plan(method, demo, observed, config, registrations)
+        except Exception as error:  # noqa: BLE001 - the method fails, the trial goes on
+            plans[name] = error
     return plans
 
 
-def max_gripper_distance(plan: Plan, observed: np.ndarray) -> float:
-    """The largest distance between the grippers along the plan as the robot moves it: the
-    root gripper holds the observed root, the free one goes in straight lines from the grasp
-    node through the waypoints. The distance is convex along each line, so the largest is at a
-    waypoint (or the grasp)."""
-    height = plan.waypoints[0, 2]
-    root = np.r_[observed[0], height]
-    path = np.vstack([np.r_[observed[plan.grasp_index], height], plan.waypoints])
-    return float(np.linalg.norm(path - root, axis=1).max())
+def _plan(method: Method, demo, observed, config, registrations) -> Plan:
+    pairs = [(0, 0)] if method.anchored else None
+    shared = registrations.get(method.anchored, (None, 0.0))
+    if isinstance(shared, Exception):
+        raise shared
+    registration, seconds = shared
+    started = time.perf_counter()
+    if method.transfer == "tps":
+        warped = warp_poses(registration, demo.tcp_positions, demo.tcp_rotations)
+        waypoints = warped.positions
+        yaws = np.arctan2(warped.rotations[:, 1, 0], warped.rotations[:, 0, 0])
+        grasp = int(np.argmin(np.linalg.norm(observed - waypoints[0, :2], axis=1)))
+    else:
+        transfer = tsm_transfer(
+            demo.nodes[:, :, :2],
+            observed,
+            demo.grasp_index,
+            config=replace(config, rotation_starts=1),  # used by the tangent variant only
+            variant=method.variant,
+            fixed_pairs=pairs if registration is None else None,
+            registration=registration,
+        )
+        waypoints = np.hstack([transfer.positions, demo.tcp_positions[:, 2:]])
+        yaws = np.arctan2(transfer.rotations[:, 1, 0], transfer.rotations[:, 0, 0])
+        grasp = transfer.grasp_index
+    seconds += time.perf_counter() - started
+    return Plan(grasp, waypoints, np.unwrap(yaws), seconds)
 
 
-def _unwrapped(yaws: np.ndarray) -> np.ndarray:
-    return np.unwrap(np.asarray(yaws, dtype=float))
+def max_gripper_distance(root: np.ndarray, grasp: np.ndarray, waypoints: np.ndarray) -> float:
+    """The largest distance between the grippers along a plan as the robot moves it.
+
+    Parameters
+    ----------
+    root : (2,) array
+        Where the root gripper holds the rope (it holds still).
+    grasp : (2,) array
+        The rope node the free gripper grasps, where its path starts.
+    waypoints : (T, 3) array
+        The free gripper's waypoints, reached in straight lines. The distance is convex along
+        each line, so the largest is at a waypoint or at the grasp.
+    """
+    height = waypoints[0, 2]
+    path = np.vstack([np.r_[grasp, height], waypoints])
+    return float(np.linalg.norm(path - np.r_[root, height], axis=1).max())

@@ -37,6 +37,7 @@ PAPER_TABLE = {
     },
 }
 PAPER_TRIALS = 7350
+ROPE_LENGTH_M = 0.40  # when the run's config is not at hand
 STATE_LABELS = {
     "p0_x_m": "P0 x (m)",
     "p0_y_m": "P0 y (m)",
@@ -63,9 +64,9 @@ def load_trials(out: Path) -> pd.DataFrame:
     return trials
 
 
-def table1(trials: pd.DataFrame) -> pd.DataFrame:
+def table1(trials: pd.DataFrame, with_paper: bool = True) -> pd.DataFrame:
     """Per method: n, mean and std of registration time (ms) and distortion, overstretched and
-    severed counts, trials per status; then the paper's rows."""
+    severed counts, trials per status; then the paper's rows if `with_paper`."""
     statuses = sorted(set(trials["status"]) | {"ok"})
     rows = []
     for method, group in trials.groupby("method", sort=False):
@@ -83,7 +84,7 @@ def table1(trials: pd.DataFrame) -> pd.DataFrame:
         }
         row.update({f"status_{s}": int((group["status"] == s).sum()) for s in statuses})
         rows.append(row)
-    for method, paper in PAPER_TABLE.items():
+    for method, paper in PAPER_TABLE.items() if with_paper else ():
         rows.append(
             {
                 "method": method,
@@ -150,7 +151,10 @@ def write_report(out: Path) -> list[Path]:
     trials = load_trials(out)
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
-    table = table1(trials)
+    config, demo = _run_config(out)
+    rope_length_m = config.simulation.rope.length_m if config else ROPE_LENGTH_M
+    with_paper = config is None or config.task == "straighten"
+    table = table1(trials, with_paper)
     table.to_csv(out / "table1.csv", index=False)
     markdown = table1_markdown(table)
     (out / "table1.md").write_text(markdown)
@@ -158,16 +162,22 @@ def write_report(out: Path) -> list[Path]:
     written += [
         _by_parameter(trials, figures / "by_parameter.png"),
         _distributions(trials, figures / "distributions.png"),
-        _gripper_distance(trials, figures / "gripper_distance.png"),
+        _gripper_distance(trials, rope_length_m, figures / "gripper_distance.png"),
     ]
     notes = []
-    config, demo = _run_config(out)
+    showcase = showcase_trial(trials)
     if config is None or demo is None:
         notes.append(
             "The trial figures need the run's run.json and demos/; this folder lacks them."
         )
+    elif showcase is None:
+        notes.append("No trial ran ok with every method, so no trial is shown.")
     else:
-        written += _trial_figures(trials, config, demo, figures)
+        written += _trial_figures(
+            showcase, list(dict.fromkeys(trials["method"])), config, demo, figures
+        )
+    if not with_paper:
+        notes.append(f"The paper's Table I is for the straighten task, not {config.task}.")
     report = ["# Benchmark report", ""]
     report += [f"- {line}" for line in summary_lines(trials)] + [""]
     report += ["## Table I", "", markdown]
@@ -190,14 +200,15 @@ def _run_config(out: Path) -> tuple[BenchConfig | None, Demonstration | None]:
     return config, Demonstration.load(demo_path)[0]
 
 
-def showcase_trial(trials: pd.DataFrame) -> int:
-    """A trial where every method ran ok and TPS-RPM overstretched (else the first all-ok)."""
+def showcase_trial(trials: pd.DataFrame) -> int | None:
+    """A trial that every method ran ok and some method overstretched (the middle one of
+    those), else the first that every method ran ok; None if there is none."""
     ok = trials.groupby("trial_id")["status"].apply(lambda s: bool((s == "ok").all()))
-    candidates = ok[ok].index
-    if len(candidates) == 0:
-        return int(trials["trial_id"].iloc[0])
-    stretched = trials[(trials["method"] == "tps-rpm") & (trials["overstretched"] == 1)]
-    both = [t for t in candidates if t in set(stretched["trial_id"])]
+    candidates = list(ok[ok].index)
+    if not candidates:
+        return None
+    stretched = set(trials.loc[trials["overstretched"] == 1, "trial_id"])
+    both = [t for t in candidates if t in stretched]
     return int(both[len(both) // 2] if both else candidates[0])
 
 
@@ -235,7 +246,11 @@ def _distributions(trials: pd.DataFrame, path: Path) -> Path:
         bins = np.logspace(np.log10(positive.min()), np.log10(positive.max()) + 1e-9, 50)
         for method, group in trials.groupby("method", sort=False):
             values = group["distortion"][group["distortion"] > 0]
-            left.hist(values, bins=bins, alpha=0.6, label=f"{method} (n={len(values)})")
+            left_out = int((group["distortion"] <= 0).sum())
+            label = f"{method} (n={len(values)}" + (
+                f", {left_out} <= 0 not shown)" if left_out else ")"
+            )
+            left.hist(values, bins=bins, alpha=0.6, label=label)
         left.set_xscale("log")
     _style(
         left, "Shape distortion per trial", "distortion (objective of Eq. 1, log scale)", "trials"
@@ -248,19 +263,19 @@ def _distributions(trials: pd.DataFrame, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _gripper_distance(trials: pd.DataFrame, path: Path) -> Path:
+def _gripper_distance(trials: pd.DataFrame, rope_length_m: float, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(10, 4.5), constrained_layout=True)
     for method, group in trials.groupby("method", sort=False):
         ax.scatter(group["trial_id"], group["max_gripper_distance_m"], s=3, alpha=0.5, label=method)
-    ax.axhline(0.40, color="k", linestyle="--", label="rope length (0.40 m)")
+    ax.axhline(rope_length_m, color="k", linestyle="--", label=f"rope length ({rope_length_m} m)")
     _style(ax, "Largest gripper distance along each plan", "trial id", "max gripper distance (m)")
     ax.legend(markerscale=4)
     return _save(fig, path)
 
 
-def _trial_figures(trials, config: BenchConfig, demo: Demonstration, figures: Path) -> list[Path]:
-    trial_id = showcase_trial(trials)
-    methods = list(dict.fromkeys(trials["method"]))
+def _trial_figures(
+    trial_id: int, methods: list[str], config: BenchConfig, demo: Demonstration, figures: Path
+) -> list[Path]:
     replays, snapshots = {}, {}
     with Scene(config.simulation) as scene:
         for method in methods:
@@ -285,7 +300,7 @@ def _trial_frames(trial_id, demo: Demonstration, replays: dict, path: Path) -> P
     for ax, (method, run) in zip(axes[1:], replays.items(), strict=True):
         execution = run.execution
         _draw_frames(ax, execution.frame_nodes, run.plan.waypoints, execution.final_nodes)
-        ax.plot(*run.observed.T, "k:", lw=1, label="observed rope")
+        ax.plot(*run.observation.points.T, "k:", lw=1, label="observed rope")
         row = run.row
         ax.set_title(
             f"{method}: max gripper distance {row['max_gripper_distance_m']:.3f} m"
@@ -317,7 +332,10 @@ def _draw_frames(ax, frames: np.ndarray, gripper: np.ndarray, final: np.ndarray)
 def _tangent_graphs(trial_id, demo: Demonstration, replays: dict, path: Path) -> Path:
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
     first = next(iter(replays.values()))
-    curves = {"training": demo.nodes[0, :, :2], f"test (trial {trial_id})": first.observed}
+    curves = {
+        "training": demo.nodes[0, :, :2],
+        f"test (trial {trial_id})": first.observation.points,
+    }
     for label, curve in curves.items():
         left.plot(*_tangent_graph(curve), marker="o", ms=3, label=label)
     _style(

@@ -44,6 +44,8 @@ def show(
                 images.append(snapshot(scene.client, target, view="perspective"))
 
         result = replay(trial_id, method, config, demo, scene, on_tick=on_tick)
+    if (gif or png) and not images:
+        raise RuntimeError(f"trial {trial_id} ended before a frame was rendered")
     if gif:
         _save_gif(images, Path(gif), duration_ms=round(1e3 * FRAME_EVERY_S))
     if png:

@@ -28,7 +28,7 @@ from pathlib import Path
 from benchmark.config import BenchConfig
 from benchmark.demonstration import Demonstration, load_or_record
 from benchmark.grid import RopeState
-from benchmark.trial import COLUMNS, STATE_COLUMNS, _row, run_state
+from benchmark.trial import COLUMNS, STATE_COLUMNS, make_row, run_state
 from sim.scene import Scene
 
 ROWS = "rows.csv"
@@ -36,6 +36,7 @@ TRIALS = "trials.csv"
 STATES = "states.csv"
 RUN = "run.json"
 
+_MAX_FRUITLESS_POOLS = 3
 _worker: tuple[BenchConfig, Demonstration, Scene] | None = None
 
 
@@ -130,14 +131,16 @@ def run_sweep(
         )
     _check_same_config(out, config, resume)
     demo = load_or_record(out / "demos", config.task, config.demo_frames, config.simulation)
+    log = RowLog(rows_path)  # first, so that a torn last line is gone before counting
     done = _finished_states(read_rows(rows_path), config.methods)
     todo = [t for t in trial_ids if t not in done]
-    log = RowLog(rows_path)
+    previous = json.loads((out / RUN).read_text()) if (out / RUN).exists() else {}
     info = {
         "config": config.to_dict(),
         "trials_requested": len(trial_ids),
         "trials_already_done": len(trial_ids) - len(todo),
         "workers": workers,
+        "first_started": previous.get("first_started", previous.get("started", _now())),
         "started": _now(),
         **environment(),
     }
@@ -168,33 +171,42 @@ def _run_all(todo, config, demo, workers, executor_factory, log, progress) -> No
     total, finished = len(todo), 0
     pending = list(reversed(todo))  # popped from the end: ascending trial ids
     suspects: list[int] = []  # states in flight when a worker died: rerun one at a time
+    fruitless = 0  # pools in a row that broke before finishing any state
     while pending or suspects:
         alone = bool(suspects)
+        queue = suspects if alone else pending
         executor = executor_factory(1 if alone else workers, config, demo)
         in_flight: dict[Future, int] = {}
         try:
-            queue = suspects if alone else pending
-            capacity = 1 if alone else 2 * workers
             while queue or in_flight:
-                while queue and len(in_flight) < capacity:
-                    trial_id = queue.pop()
-                    in_flight[executor.submit(_run_in_worker, trial_id)] = trial_id
+                while queue and len(in_flight) < (1 if alone else 2 * workers):
+                    future = executor.submit(_run_in_worker, queue[-1])
+                    in_flight[future] = queue.pop()
                 done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                 for future in done:
                     rows = future.result()  # raises BrokenProcessPool if a worker died
                     del in_flight[future]
                     log.append(rows)
-                    finished += 1
+                    finished, fruitless = finished + 1, 0
                     if progress:
                         progress(finished, total)
         except BrokenProcessPool:
+            fruitless += 1
+            if fruitless >= _MAX_FRUITLESS_POOLS:
+                raise RuntimeError(
+                    f"{fruitless} worker pools in a row died before finishing a trial; the "
+                    "workers cannot run here (see their error above). Finished trials are "
+                    "saved; fix the cause and run again with --resume."
+                ) from None
             lost = sorted(in_flight.values(), reverse=True)
+            if not lost:  # it broke before taking any state: blame the next one
+                lost = [queue.pop()]
             if alone:  # it died again on its own: this state kills the physics
-                (trial_id,) = lost
-                log.append(_crash_rows(trial_id, config))
-                finished += 1
-                if progress:
-                    progress(finished, total)
+                for trial_id in lost:
+                    log.append(_crash_rows(trial_id, config))
+                    finished += 1
+                    if progress:
+                        progress(finished, total)
             else:
                 suspects.extend(lost)
         finally:
@@ -206,7 +218,7 @@ def _crash_rows(trial_id: int, config: BenchConfig) -> list[dict]:
     base = {"trial_id": trial_id, "task": config.task}
     base.update({column: getattr(state, column) for column in STATE_COLUMNS})
     message = "the worker process died running this trial"
-    return [_row(base, method, status="error", error=message) for method in config.methods]
+    return [make_row(base, method, status="error", error=message) for method in config.methods]
 
 
 def _finished_states(rows: list[dict], methods: tuple[str, ...]) -> set[int]:
@@ -263,12 +275,22 @@ def environment() -> dict:
             check=True,
             cwd=Path(__file__).parent,
         ).stdout.strip()
+        dirty = bool(
+            subprocess.run(
+                ["git", "status", "--porcelain", "--untracked-files=no"],
+                capture_output=True,
+                text=True,
+                check=True,
+                cwd=Path(__file__).parent,
+            ).stdout.strip()
+        )
     except (OSError, subprocess.CalledProcessError):
-        commit = "unknown"
+        commit, dirty = "unknown", None
     return {
         "versions": versions,
         "python": sys.version.split()[0],
         "git_commit": commit,
+        "git_uncommitted_changes": dirty,
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},
     }
 

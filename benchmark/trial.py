@@ -44,45 +44,64 @@ COLUMNS = (
 TIMING_COLUMNS = ("registration_s", "wall_s")
 
 
-def observe(state: RopeState, trial_id: int, config: BenchConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The observed point cloud of the test rope (planar, root first) and the rope node each
-    point belongs to. Noise and dropped points are seeded per trial; the root is always seen."""
+@dataclass(frozen=True)
+class Observation:
+    """The observed point cloud of a test rope.
+
+    Attributes
+    ----------
+    points : (N', 2) array
+        The observed nodes, root first.
+    node_indices : (N',) array
+        The rope node each point belongs to.
+    nodes : (N + 1, 2) array
+        Where the rope's nodes really are.
+    """
+
+    points: np.ndarray
+    node_indices: np.ndarray
+    nodes: np.ndarray
+
+
+def observe(state: RopeState, trial_id: int, config: BenchConfig) -> Observation:
+    """Observe the test rope of `state`: Gaussian noise and dropped points, seeded per trial
+    with ``np.random.default_rng([seed, trial_id])``; the root is always seen."""
     rope = config.simulation.rope
     nodes = state.nodes(rope.length_m, rope.segments)
     rng = np.random.default_rng([config.seed, trial_id])
-    observed = nodes + rng.normal(0.0, config.noise_std_m, nodes.shape)
+    noisy = nodes + rng.normal(0.0, config.noise_std_m, nodes.shape)
     kept = np.flatnonzero(
         (rng.random(len(nodes)) >= config.drop_fraction) | (np.arange(len(nodes)) == 0)
     )
-    return observed[kept], kept
+    return Observation(points=noisy[kept], node_indices=kept, nodes=nodes)
 
 
 def run_state(trial_id: int, config: BenchConfig, demo: Demonstration, scene: Scene) -> list[dict]:
-    """Rows for every method of `config` on state `trial_id`."""
+    """Rows for every method of `config` on state `trial_id` (the columns of COLUMNS)."""
     started = time.perf_counter()
     state = config.grid.state(trial_id)
-    base = {"trial_id": trial_id, "task": config.task, "method": ""}
-    base.update({column: getattr(state, column) for column in STATE_COLUMNS})
+    base = _state_columns(trial_id, config, state)
     try:
-        observed, kept = observe(state, trial_id, config)
-        plans = make_plans(config.methods, demo, observed, config.registration)
+        observation = observe(state, trial_id, config)
+        plans = make_plans(config.methods, demo, observation.points, config.registration)
     except Exception as error:  # noqa: BLE001 - a failed trial is a row
-        message = _message(error)
         seconds = time.perf_counter() - started
         return [
-            _row(base, method, status="error", error=message, wall_s=seconds)
+            make_row(base, method, status="error", error=_message(error), wall_s=seconds)
             for method in config.methods
         ]
     planning_s = time.perf_counter() - started
     rows = []
     for method in config.methods:
         method_started = time.perf_counter()
-        try:
-            row, _ = _execute(
-                base, method, plans[method], state, observed, kept, demo, config, scene
-            )
-        except Exception as error:  # noqa: BLE001 - a failed trial is a row
-            row = _row(base, method, status="error", error=_message(error))
+        plan = plans[method]
+        if isinstance(plan, Exception):
+            row = make_row(base, method, status="error", error=_message(plan))
+        else:
+            try:
+                row, _ = _execute(base, method, plan, state, observation, demo, config, scene)
+            except Exception as error:  # noqa: BLE001 - a failed trial is a row
+                row = make_row(base, method, status="error", error=_message(error))
         row["wall_s"] = time.perf_counter() - method_started + planning_s / len(config.methods)
         rows.append(row)
     return rows
@@ -96,7 +115,7 @@ class Replay:
     row: dict
     plan: Plan
     execution: Execution
-    observed: np.ndarray
+    observation: Observation
 
 
 def replay(
@@ -109,66 +128,75 @@ def replay(
 ) -> Replay:
     """Run one (state, method) trial as the sweep does; exceptions propagate."""
     state = config.grid.state(trial_id)
-    base = {"trial_id": trial_id, "task": config.task, "method": method}
-    base.update({column: getattr(state, column) for column in STATE_COLUMNS})
+    base = _state_columns(trial_id, config, state)
     started = time.perf_counter()
-    observed, kept = observe(state, trial_id, config)
-    plan = make_plans((method,), demo, observed, config.registration)[method]
-    row, execution = _execute(
-        base, method, plan, state, observed, kept, demo, config, scene, on_tick
-    )
+    observation = observe(state, trial_id, config)
+    plan = make_plans((method,), demo, observation.points, config.registration)[method]
+    if isinstance(plan, Exception):
+        raise plan
+    row, execution = _execute(base, method, plan, state, observation, demo, config, scene, on_tick)
     row["wall_s"] = time.perf_counter() - started
-    return Replay(row=row, plan=plan, execution=execution, observed=observed)
+    return Replay(row=row, plan=plan, execution=execution, observation=observation)
 
 
 def _execute(
-    base, method, plan: Plan, state, observed, kept, demo, config, scene, on_tick=None
+    base, method, plan: Plan, state, observation, demo, config, scene, on_tick=None
 ) -> tuple[dict, Execution]:
     root_pose = (state.p0_x_m, state.p0_y_m, np.radians(state.theta0_deg))
-    rope = config.simulation.rope
-    nodes = state.nodes(rope.length_m, rope.segments)
+    nodes = observation.nodes
+    grasp_index = int(observation.node_indices[plan.grasp_index])
     shaft = shaft_position(config.task, nodes, config.simulation)
-    planned_distance = max_gripper_distance(plan, observed)
+    planned_distance = max_gripper_distance(nodes[0], nodes[grasp_index], plan.waypoints)
     result = execute(
         scene,
         nodes,
         root_pose,
-        int(kept[plan.grasp_index]),
+        grasp_index,
         plan.waypoints,
         plan.yaws,
         shaft_xy=None if shaft is None else tuple(shaft),
         on_tick=on_tick,
     )
-    distortion = float("nan")
-    if result.status == "ok":
-        distortion = shape_distortion(
-            demo.final_nodes[:, :2],
-            _to_root_frame(result.final_nodes[:, :2], root_pose),
-            replace(config.registration, rotation_starts=1),
-        )
-    row = _row(
+    status, error, distortion = result.status, result.error, float("nan")
+    if status == "ok":
+        try:
+            distortion = shape_distortion(
+                demo.final_nodes[:, :2],
+                _to_root_frame(result.final_nodes[:, :2], root_pose),
+                replace(config.registration, rotation_starts=1),
+            )
+        except Exception as failure:  # noqa: BLE001 - the measurements so far are kept
+            status, error = "error", f"shape distortion: {_message(failure)}"
+    row = make_row(
         base,
         method,
         registration_s=plan.registration_s,
         distortion=distortion,
         max_gripper_distance_m=planned_distance,
-        overstretched=int(planned_distance > rope.length_m),
+        overstretched=int(planned_distance > config.simulation.rope.length_m),
         max_executed_distance_m=result.max_executed_distance_m,
         severed=int(result.severed),
         severed_frame=result.severed_frame,
-        grasp_index=int(kept[plan.grasp_index]),
+        grasp_index=grasp_index,
         ik_max_error_m=result.ik_max_error_m,
         sim_steps=result.steps,
-        status=result.status,
-        error=result.error,
+        status=status,
+        error=error,
     )
     return row, result
 
 
-def _row(base: dict, method: str, **values) -> dict:
+def make_row(base: dict, method: str, **values) -> dict:
+    """A row of COLUMNS: the state columns `base`, the method, `values`; the rest empty."""
     row = dict.fromkeys(COLUMNS, "")
     row.update(base, method=method, **values)
     return row
+
+
+def _state_columns(trial_id: int, config: BenchConfig, state: RopeState) -> dict:
+    base = {"trial_id": trial_id, "task": config.task}
+    base.update({column: getattr(state, column) for column in STATE_COLUMNS})
+    return base
 
 
 def _to_root_frame(points: np.ndarray, root_pose) -> np.ndarray:

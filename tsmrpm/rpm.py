@@ -271,8 +271,8 @@ class _Annealed:
 def _anneal(
     x: np.ndarray, y: np.ndarray, initials: list[TPS], config: RPMConfig, pairs: np.ndarray
 ) -> list[_Annealed]:
-    """Anneal from every initial transform; the starts run in lock-step (one batched
-    correspondence update per step) but each follows exactly its own schedule."""
+    """Anneal from every initial transform. The starts run in lock-step (one batched
+    correspondence update per step), with the same result as running them one by one."""
     basis = TPSBasis.of(x)
     transforms = list(initials)
     warped = np.stack([transform(x) for transform in transforms])
@@ -310,9 +310,8 @@ def _soft_correspondence(
     """
     starts, n, m = len(warped), warped.shape[1], len(y)
     log_k = np.empty((starts, n + 1, m + 1))
-    log_k[:, :n, :m] = -((warped[:, :, None, :] - y[None, None]) ** 2).sum(axis=3) / (
-        2 * temperature
-    )
+    for start, points in enumerate(warped):
+        log_k[start, :n, :m] = -cdist(points, y, "sqeuclidean") / (2 * temperature)
     log_k[:, n, :] = log_k[:, :, m] = -(config.outlier_distance**2) / (2 * temperature)
     # The 1/T factor of Eq. (4) is common to every entry, outliers included, and cancels under
     # the normalisation; so do per-row and per-column factors of the inlier rows and columns,
@@ -342,15 +341,15 @@ def _soft_correspondence(
         if not active.any():
             break
         np.maximum(mass, _TINY, out=mass)
-        everyone = bool(active.all())
-        if everyone:
+        all_active = bool(active.all())
+        if all_active:
             np.divide(1.0, mass, out=rows)
         else:
             rows[active] = 1.0 / mass[active]
         np.matmul(inlier_columns, row_scale[:, :, None], out=column_mass)
         mass = column_mass[:, :, 0]
         np.maximum(mass, _TINY, out=mass)
-        if everyone:
+        if all_active:
             np.divide(1.0, mass, out=columns)
         else:
             columns[active] = 1.0 / mass[active]
