@@ -21,6 +21,9 @@ from sim.scene import Scene
 # Extra ticks allowed at a waypoint for the arm to catch up before it counts as unreachable.
 _CATCH_UP_TICKS = 240
 _SEGMENT_TOLERANCE_M = 1e-3
+# IK refinements allowed for a grasp that the usual few miss (tracking ticks converge by
+# repetition; a grasp has one chance).
+_GRASP_REFINEMENTS = 50
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,9 @@ class _Run:
         ]
         for arm, position, yaw in grips:
             solution = arm.solve(position, yaw)
+            if solution.error_m > scene.config.ik_tolerance_m:
+                # From HOME the damped least squares can stall a few mm short; refine further.
+                solution = arm.solve(position, yaw, refinements=_GRASP_REFINEMENTS)
             arm.set_joints(solution.joints)
             self.ik_error = max(self.ik_error, solution.error_m)
             if solution.error_m > scene.config.ik_tolerance_m:

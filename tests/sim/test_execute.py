@@ -130,3 +130,16 @@ def test_bad_input_raises_value_error(scene, kwargs, message):
     }
     with pytest.raises(ValueError, match=message):
         execute(scene, **arguments)
+
+
+def test_a_grasp_the_first_ik_refinements_miss_is_still_made(scene):
+    # Trial 59 of the paper's grid: from HOME, four refinements stop 4.6 mm short of the free end.
+    state = RopeState(-0.2, -0.2, -30.0, 0.18, 90.0)
+    nodes = state.nodes()
+
+    result = execute(
+        scene, nodes, (-0.2, -0.2, np.radians(-30.0)), 20, nodes[-1:], [np.radians(60.0)]
+    )
+
+    assert result.status == "ok", result.error
+    assert result.ik_max_error_m <= 1e-3
