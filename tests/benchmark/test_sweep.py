@@ -278,9 +278,10 @@ def test_resuming_with_another_config_is_refused(smoke_run, tmp_path, capsys):
     assert (out / "rows.csv").read_bytes() == rows_before
 
 
-def test_a_trial_whose_planning_raises_becomes_error_rows(smoke_run, tmp_path, capsys):
-    # Dropping 99% of the observed points leaves trial 11 with the root alone: TPS-RPM needs
-    # at least 2 target points and raises ValueError.
+def test_trials_that_raise_become_error_rows(smoke_run, tmp_path, capsys):
+    # Dropping 99% of the observed points leaves trial 11 with the root alone: TSM-RPM needs
+    # at least 2 test points and raises ValueError while planning; TPS-RPM still plans, onto
+    # the root, and the execution refuses to grasp the held root.
     config = tmp_path / "sparse.toml"
     config.write_text("[run]\ntrials = [11]\n\n[observation]\ndrop_fraction = 0.99\n")
     out = tmp_path / "out"
@@ -296,10 +297,12 @@ def test_a_trial_whose_planning_raises_becomes_error_rows(smoke_run, tmp_path, c
     assert header == list(COLUMNS)
     assert [key(row) for row in rows] == [(11, m) for m in METHODS]
     state = load_config(SMOKE).grid.state(11)
+    messages = {row["method"]: row["error"] for row in rows}
+    assert "at least 2 points" in messages["tsm-rpm"]
+    assert "grasp_index" in messages["tps-rpm"]
     for row in rows:
         assert row["status"] == "error"
         assert row["error"].startswith("ValueError: ")
-        assert "at least 2 points" in row["error"]
         assert [float(row[c]) for c in STATE_COLUMNS] == [getattr(state, c) for c in STATE_COLUMNS]
         assert row["distortion"] == row["overstretched"] == row["grasp_index"] == ""
         assert float(row["wall_s"]) >= 0
