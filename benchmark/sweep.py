@@ -27,8 +27,7 @@ from pathlib import Path
 
 from benchmark.config import BenchConfig
 from benchmark.demonstration import Demonstration, load_or_record
-from benchmark.grid import RopeState
-from benchmark.trial import COLUMNS, STATE_COLUMNS, make_row, run_state
+from benchmark.trial import COLUMNS, STATE_COLUMNS, make_row, run_state, state_columns
 from sim.scene import Scene
 
 ROWS = "rows.csv"
@@ -214,9 +213,7 @@ def _run_all(todo, config, demo, workers, executor_factory, log, progress) -> No
 
 
 def _crash_rows(trial_id: int, config: BenchConfig) -> list[dict]:
-    state: RopeState = config.grid.state(trial_id)
-    base = {"trial_id": trial_id, "task": config.task}
-    base.update({column: getattr(state, column) for column in STATE_COLUMNS})
+    base = state_columns(trial_id, config, config.grid.state(trial_id))
     message = "the worker process died running this trial"
     return [make_row(base, method, status="error", error=message) for method in config.methods]
 

@@ -18,7 +18,7 @@ from benchmark.demonstration import Demonstration, shaft_position
 from benchmark.grid import RopeState
 from benchmark.methods import Plan, make_plans, max_gripper_distance
 from sim.execute import Execution, execute
-from sim.scene import Scene
+from sim.scene import Scene, root_frame
 from tsmrpm import shape_distortion
 
 STATE_COLUMNS = ("p0_x_m", "p0_y_m", "theta0_deg", "l0_m", "theta_c_deg")
@@ -80,7 +80,7 @@ def run_state(trial_id: int, config: BenchConfig, demo: Demonstration, scene: Sc
     """Rows for every method of `config` on state `trial_id` (the columns of COLUMNS)."""
     started = time.perf_counter()
     state = config.grid.state(trial_id)
-    base = _state_columns(trial_id, config, state)
+    base = state_columns(trial_id, config, state)
     try:
         observation = observe(state, trial_id, config)
         plans = make_plans(config.methods, demo, observation.points, config.registration)
@@ -128,7 +128,7 @@ def replay(
 ) -> Replay:
     """Run one (state, method) trial as the sweep does; exceptions propagate."""
     state = config.grid.state(trial_id)
-    base = _state_columns(trial_id, config, state)
+    base = state_columns(trial_id, config, state)
     started = time.perf_counter()
     observation = observe(state, trial_id, config)
     plan = make_plans((method,), demo, observation.points, config.registration)[method]
@@ -193,7 +193,8 @@ def make_row(base: dict, method: str, **values) -> dict:
     return row
 
 
-def _state_columns(trial_id: int, config: BenchConfig, state: RopeState) -> dict:
+def state_columns(trial_id: int, config: BenchConfig, state: RopeState) -> dict:
+    """The columns that identify a row's trial: its id, task and the five state values."""
     base = {"trial_id": trial_id, "task": config.task}
     base.update({column: getattr(state, column) for column in STATE_COLUMNS})
     return base
@@ -202,9 +203,8 @@ def _state_columns(trial_id: int, config: BenchConfig, state: RopeState) -> dict
 def _to_root_frame(points: np.ndarray, root_pose) -> np.ndarray:
     """Planar points in the frame of the root pose (origin at P0, x along theta0); the
     training rope's root frame is the world frame, so final shapes compare directly."""
-    x, y, theta = root_pose
-    c, s = np.cos(theta), np.sin(theta)
-    return (points - [x, y]) @ np.array([[c, -s], [s, c]])
+    origin, rotation = root_frame(root_pose)
+    return (points - origin) @ rotation
 
 
 def _message(error: Exception) -> str:
