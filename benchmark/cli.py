@@ -8,8 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from benchmark.grid import PAPER_GRID
-from benchmark.methods import METHODS
+from tsmrpm_bench.grid import PAPER_GRID
+from tsmrpm_bench.methods import METHODS
 
 DEFAULT_CONFIG = Path("configs/paper.toml")
 
@@ -65,8 +65,8 @@ def _trial_ids(args: argparse.Namespace, config) -> list[int]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from benchmark.config import ConfigError, load_config
-    from benchmark.sweep import run_sweep, write_states
+    from tsmrpm_bench.config import ConfigError, load_config
+    from tsmrpm_bench.sweep import run_sweep, write_states
 
     try:
         config = load_config(args.config)
@@ -101,7 +101,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from benchmark.report import ReportError, write_report
+    from tsmrpm_bench.report import ReportError, write_report
 
     try:
         written = write_report(args.out)
@@ -116,8 +116,8 @@ def _report(args: argparse.Namespace) -> int:
 def _show(args: argparse.Namespace) -> int:
     import tempfile
 
-    from benchmark.config import ConfigError, load_config
-    from benchmark.show import show
+    from tsmrpm_bench.config import ConfigError, load_config
+    from tsmrpm_bench.show import show
 
     try:
         config = load_config(args.config)
@@ -141,7 +141,7 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _registration_quality(args: argparse.Namespace) -> int:
-    from benchmark.registration_quality import measure, summarize
+    from tsmrpm_bench.registration_quality import measure, summarize
 
     variants = args.variant or ["default", "root-anchored"]
     rows = measure(PAPER_GRID, variants, every=args.every, workers=args.workers)
@@ -155,8 +155,8 @@ def _registration_quality(args: argparse.Namespace) -> int:
 
 
 def _reachability(args: argparse.Namespace) -> int:
-    from benchmark.grid import StateGrid
-    from benchmark.reachability import measure, workspace_coverage
+    from tsmrpm_bench.grid import StateGrid
+    from tsmrpm_bench.reachability import measure, workspace_coverage
 
     # TSM-RPM plans relative to the root depend on the rope's shape only (L0, theta_c).
     grid = PAPER_GRID if args.method == "tps-rpm" else StateGrid((0.0,), (0.0,), (0.0,))
@@ -181,7 +181,7 @@ def _reachability(args: argparse.Namespace) -> int:
 
 
 def _perf(args: argparse.Namespace) -> int:
-    from benchmark.perf import registration_times, simulation_step_cost
+    from tsmrpm_bench.perf import registration_times, simulation_step_cost
 
     figures = {**registration_times(args.states), **simulation_step_cost(args.trials)}
     for name, value in figures.items():

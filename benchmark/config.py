@@ -22,11 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.demonstration import TASKS
-from benchmark.grid import StateGrid
-from benchmark.methods import METHODS
-from sim.config import SimConfig
-from sim.rope import RopeConfig
+from tsmrpm_bench.demonstration import TASKS
+from tsmrpm_bench.grid import StateGrid
+from tsmrpm_bench.methods import METHODS
+from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.rope import RopeConfig
 from tsmrpm import RPMConfig
 
 

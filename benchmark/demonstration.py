@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.grid import TRAINING_STATE, RopeState
-from sim.config import SimConfig
-from sim.execute import execute
-from sim.scene import Scene
+from tsmrpm_bench.grid import TRAINING_STATE, RopeState
+from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.execute import execute
+from tsmrpm_bench.sim.scene import Scene
 
 # The straightening teacher never takes the free end farther from the root than this.
 STRAIGHTEN_REACH = 0.99

@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from benchmark.demonstration import Demonstration
+from tsmrpm_bench.demonstration import Demonstration
 from tsmrpm import Registration, RPMConfig, tps_rpm, tsm_transfer
 from tsmrpm.transfer import warp_poses
 

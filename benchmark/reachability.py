@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from benchmark.grid import TRAINING_STATE, RopeState, StateGrid, straightening_demo
-from sim.arm import HOME
-from sim.config import SimConfig
-from sim.scene import Scene, root_frame
+from tsmrpm_bench.grid import TRAINING_STATE, RopeState, StateGrid, straightening_demo
+from tsmrpm_bench.sim.arm import HOME
+from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.scene import Scene, root_frame
 from tsmrpm import stretch_check, tps_transfer, tsm_transfer
 
 

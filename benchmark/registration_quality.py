@@ -16,7 +16,7 @@ from dataclasses import asdict
 import numpy as np
 import pandas as pd
 
-from benchmark.grid import TRAINING_STATE, StateGrid
+from tsmrpm_bench.grid import TRAINING_STATE, StateGrid
 from tsmrpm import RPMConfig, tps_rpm
 
 # name -> (settings, known correspondences); "plain" is the paper's algorithm as written.

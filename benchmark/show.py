@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from benchmark.config import BenchConfig
-from benchmark.demonstration import load_or_record
-from benchmark.trial import Replay, replay
-from sim.render import snapshot
-from sim.scene import Scene
+from tsmrpm_bench.config import BenchConfig
+from tsmrpm_bench.demonstration import load_or_record
+from tsmrpm_bench.trial import Replay, replay
+from tsmrpm_bench.sim.render import snapshot
+from tsmrpm_bench.sim.scene import Scene
 
 FRAME_EVERY_S = 0.05  # simulated seconds between rendered frames
 STRIP_FRAMES = 6

@@ -25,10 +25,10 @@ from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
-from benchmark.config import BenchConfig
-from benchmark.demonstration import Demonstration, load_or_record
-from benchmark.trial import COLUMNS, STATE_COLUMNS, make_row, run_state, state_columns
-from sim.scene import Scene
+from tsmrpm_bench.config import BenchConfig
+from tsmrpm_bench.demonstration import Demonstration, load_or_record
+from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS, make_row, run_state, state_columns
+from tsmrpm_bench.sim.scene import Scene
 
 ROWS = "rows.csv"
 TRIALS = "trials.csv"

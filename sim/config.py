@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from sim.rope import RopeConfig
+from tsmrpm_bench.sim.rope import RopeConfig
 from tsmrpm._validation import check_config_fields
 
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from sim.arm import Arm
-from sim.scene import Scene
+from tsmrpm_bench.sim.arm import Arm
+from tsmrpm_bench.sim.scene import Scene
 
 # Extra ticks allowed at a waypoint for the arm to catch up before it counts as unreachable.
 _CATCH_UP_TICKS = 240

@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
-from assets import table_urdf
-from sim.arm import Arm
-from sim.config import SimConfig
-from sim.rope import Rope
+from tsmrpm_bench.assets import table_urdf
+from tsmrpm_bench.sim.arm import Arm
+from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.rope import Rope
 
 
 def root_frame(root_pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:

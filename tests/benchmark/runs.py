@@ -9,7 +9,7 @@ SMOKE = REPO / "configs" / "smoke.toml"
 
 
 def bench_command(*args: str) -> list[str]:
-    return [sys.executable, "-m", "benchmark.cli", "run", *args]
+    return [sys.executable, "-m", "tsmrpm_bench.cli", "run", *args]
 
 
 def bench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
@@ -26,7 +26,7 @@ def run_or_die(trial_id: int) -> list[dict]:
     would on a segfault in the physics."""
     import os
 
-    from benchmark.sweep import _run_in_worker
+    from tsmrpm_bench.sweep import _run_in_worker
 
     if trial_id == CRASHING_TRIAL:
         os._exit(139)

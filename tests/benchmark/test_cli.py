@@ -4,12 +4,12 @@ import sys
 import pandas as pd
 import pytest
 
-from benchmark.cli import main
+from tsmrpm_bench.cli import main
 
 
 def test_console_script_prints_help():
     result = subprocess.run(
-        [sys.executable, "-m", "benchmark.cli", "--help"],
+        [sys.executable, "-m", "tsmrpm_bench.cli", "--help"],
         capture_output=True,
         text=True,
         check=True,

@@ -5,10 +5,10 @@ from pathlib import Path
 
 import pytest
 
-from benchmark.cli import main
-from benchmark.config import BenchConfig, ConfigError, load_config, parse_config
-from benchmark.grid import PAPER_GRID, RopeState
-from benchmark.trial import STATE_COLUMNS
+from tsmrpm_bench.cli import main
+from tsmrpm_bench.config import BenchConfig, ConfigError, load_config, parse_config
+from tsmrpm_bench.grid import PAPER_GRID, RopeState
+from tsmrpm_bench.trial import STATE_COLUMNS
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 PAPER = CONFIGS / "paper.toml"

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from benchmark.demonstration import STRAIGHTEN_REACH, TASKS, load_or_record, shaft_position
-from sim.config import SimConfig
+from tsmrpm_bench.demonstration import STRAIGHTEN_REACH, TASKS, load_or_record, shaft_position
+from tsmrpm_bench.sim.config import SimConfig
 
 CONFIG = SimConfig()
 

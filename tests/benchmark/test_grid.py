@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from benchmark.grid import PAPER_GRID, TRAINING_STATE, RopeState
+from tsmrpm_bench.grid import PAPER_GRID, TRAINING_STATE, RopeState
 
 
 def test_the_paper_grid_has_7350_states_with_theta_c_fastest():

@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from benchmark.cli import main
-from benchmark.report import PAPER_TABLE
+from tsmrpm_bench.cli import main
+from tsmrpm_bench.report import PAPER_TABLE
 from tests.benchmark.runs import SMOKE
 
 FIGURES = (

@@ -2,9 +2,9 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from benchmark.grid import PAPER_GRID, StateGrid
-from sim.arm import HOME, _downward_quaternion, downward_orientation
-from sim.scene import Scene, root_frame
+from tsmrpm_bench.grid import PAPER_GRID, StateGrid
+from tsmrpm_bench.sim.arm import HOME, _downward_quaternion, downward_orientation
+from tsmrpm_bench.sim.scene import Scene, root_frame
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import numpy as np
 import pybullet
 import pytest
 
-from assets import arm_urdf, table_urdf
+from tsmrpm_bench.assets import arm_urdf, table_urdf
 
 # (name, origin xyz, axis, lower deg, upper deg, velocity deg/s) of the LR Mate 200iD/7L,
 # as ROS-Industrial fanuc_lrmate200id_support publishes them

@@ -4,9 +4,9 @@ import sys
 import numpy as np
 import pytest
 
-from benchmark.grid import RopeState, straightening_demo
-from sim.execute import execute
-from sim.scene import Scene
+from tsmrpm_bench.grid import RopeState, straightening_demo
+from tsmrpm_bench.sim.execute import execute
+from tsmrpm_bench.sim.scene import Scene
 from tsmrpm import tps_transfer, tsm_transfer
 
 TRAINING = RopeState(0.0, 0.0, 0.0, 0.2, 90.0)
@@ -82,9 +82,9 @@ def test_tsm_rpm_straightens_the_fig1_rope_and_tps_rpm_severs_it(scene):
 
 RUN_TRIAL = """
 import numpy as np
-from benchmark.grid import RopeState, straightening_demo
-from sim.execute import execute
-from sim.scene import Scene
+from tsmrpm_bench.grid import RopeState, straightening_demo
+from tsmrpm_bench.sim.execute import execute
+from tsmrpm_bench.sim.scene import Scene
 nodes = RopeState(0.1, -0.1, 30.0, 0.14, 60.0).nodes()
 with Scene() as scene:
     result = execute(scene, nodes, (0.1, -0.1, np.radians(30.0)), 20, nodes[[20, 12]] + [0.0, 0.05])

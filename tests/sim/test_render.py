@@ -2,9 +2,9 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from benchmark.grid import RopeState
-from sim.render import save_snapshot, snapshot
-from sim.scene import Scene
+from tsmrpm_bench.grid import RopeState
+from tsmrpm_bench.sim.render import save_snapshot, snapshot
+from tsmrpm_bench.sim.scene import Scene
 
 
 @pytest.mark.parametrize("view", ["top", "perspective"])

@@ -2,9 +2,9 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from benchmark.grid import RopeState
-from sim.rope import Rope, RopeConfig
-from sim.scene import Scene
+from tsmrpm_bench.grid import RopeState
+from tsmrpm_bench.sim.rope import Rope, RopeConfig
+from tsmrpm_bench.sim.scene import Scene
 
 
 @pytest.fixture

@@ -2,9 +2,9 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from benchmark.grid import RopeState
-from sim.config import SimConfig
-from sim.scene import Scene
+from tsmrpm_bench.grid import RopeState
+from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.scene import Scene
 
 
 def test_the_whole_scene_loads_and_steps_for_1_s_without_nan_or_warnings(capfd):
