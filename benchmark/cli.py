@@ -141,7 +141,7 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _registration_quality(args: argparse.Namespace) -> int:
-    from tsmrpm_bench.registration_quality import measure, summarize
+    from tsmrpm_bench.diagnostics.registration_quality import measure, summarize
 
     variants = args.variant or ["default", "root-anchored"]
     rows = measure(PAPER_GRID, variants, every=args.every, workers=args.workers)
@@ -156,7 +156,7 @@ def _registration_quality(args: argparse.Namespace) -> int:
 
 def _reachability(args: argparse.Namespace) -> int:
     from tsmrpm_bench.grid import StateGrid
-    from tsmrpm_bench.reachability import measure, workspace_coverage
+    from tsmrpm_bench.diagnostics.reachability import measure, workspace_coverage
 
     # TSM-RPM plans relative to the root depend on the rope's shape only (L0, theta_c).
     grid = PAPER_GRID if args.method == "tps-rpm" else StateGrid((0.0,), (0.0,), (0.0,))
@@ -181,7 +181,7 @@ def _reachability(args: argparse.Namespace) -> int:
 
 
 def _perf(args: argparse.Namespace) -> int:
-    from tsmrpm_bench.perf import registration_times, simulation_step_cost
+    from tsmrpm_bench.diagnostics.perf import registration_times, simulation_step_cost
 
     figures = {**registration_times(args.states), **simulation_step_cost(args.trials)}
     for name, value in figures.items():

@@ -1,0 +1,1 @@
+"""Diagnostics beside the pipeline: cost (perf), registration quality and reachability."""
