@@ -155,8 +155,8 @@ def _registration_quality(args: argparse.Namespace) -> int:
 
 
 def _reachability(args: argparse.Namespace) -> int:
-    from tsmrpm_bench.grid import StateGrid
     from tsmrpm_bench.diagnostics.reachability import measure, workspace_coverage
+    from tsmrpm_bench.grid import StateGrid
 
     # TSM-RPM plans relative to the root depend on the rope's shape only (L0, theta_c).
     grid = PAPER_GRID if args.method == "tps-rpm" else StateGrid((0.0,), (0.0,), (0.0,))

@@ -21,12 +21,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from tsmrpm_bench.demonstration import TASKS
 from tsmrpm_bench.grid import StateGrid
 from tsmrpm_bench.methods import METHODS
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.rope import RopeConfig
+
 from tsmrpm import RPMConfig
 
 

@@ -13,7 +13,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-
 from tsmrpm_bench.grid import TRAINING_STATE, RopeState
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.execute import execute

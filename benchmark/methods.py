@@ -11,8 +11,8 @@ import time
 from dataclasses import dataclass, replace
 
 import numpy as np
-
 from tsmrpm_bench.demonstration import Demonstration
+
 from tsmrpm import Registration, RPMConfig, tps_rpm, tsm_transfer
 from tsmrpm.transfer import warp_poses
 

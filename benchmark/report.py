@@ -16,12 +16,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-
 from tsmrpm_bench.config import BenchConfig  # noqa: E402
 from tsmrpm_bench.demonstration import Demonstration  # noqa: E402
-from tsmrpm_bench.trial import STATE_COLUMNS, replay  # noqa: E402
 from tsmrpm_bench.sim.render import save_snapshot, snapshot  # noqa: E402
 from tsmrpm_bench.sim.scene import Scene  # noqa: E402
+from tsmrpm_bench.trial import STATE_COLUMNS, replay  # noqa: E402
 
 # Table I of the paper: 7350 trials per method; distortion in units of 1e-5.
 PAPER_TABLE = {

@@ -7,12 +7,11 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
-
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import load_or_record
-from tsmrpm_bench.trial import Replay, replay
 from tsmrpm_bench.sim.render import snapshot
 from tsmrpm_bench.sim.scene import Scene
+from tsmrpm_bench.trial import Replay, replay
 
 FRAME_EVERY_S = 0.05  # simulated seconds between rendered frames
 STRIP_FRAMES = 6

@@ -27,8 +27,8 @@ from pathlib import Path
 
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import Demonstration, load_or_record
-from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS, make_row, run_state, state_columns
 from tsmrpm_bench.sim.scene import Scene
+from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS, make_row, run_state, state_columns
 
 ROWS = "rows.csv"
 TRIALS = "trials.csv"

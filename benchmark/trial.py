@@ -12,13 +12,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
-
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import Demonstration, shaft_position
 from tsmrpm_bench.grid import RopeState
 from tsmrpm_bench.methods import Plan, make_plans, max_gripper_distance
 from tsmrpm_bench.sim.execute import Execution, execute
 from tsmrpm_bench.sim.scene import Scene, root_frame
+
 from tsmrpm import shape_distortion
 
 STATE_COLUMNS = ("p0_x_m", "p0_y_m", "theta0_deg", "l0_m", "theta_c_deg")

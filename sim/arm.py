@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
-
 from tsmrpm_bench.assets import arm_urdf
 
 ARM_JOINTS = tuple(f"joint_{k}" for k in range(1, 7))

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from tsmrpm_bench.sim.rope import RopeConfig
+
 from tsmrpm._validation import check_config_fields
 
 

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
-
 from tsmrpm_bench.sim.arm import Arm
 from tsmrpm_bench.sim.scene import Scene
 

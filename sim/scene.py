@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 import pybullet as p
-
 from tsmrpm_bench.assets import table_urdf
 from tsmrpm_bench.sim.arm import Arm
 from tsmrpm_bench.sim.config import SimConfig

@@ -10,11 +10,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
-
 from tsmrpm_bench.grid import PAPER_GRID, TRAINING_STATE, straightening_demo
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.execute import execute
 from tsmrpm_bench.sim.scene import Scene
+
 from tsmrpm import RPMConfig, tps_rpm, tsm_transfer
 
 PLAIN = RPMConfig(affine_regularization=0.0, rotation_starts=1)

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-
 from tsmrpm_bench.grid import TRAINING_STATE, RopeState, StateGrid, straightening_demo
 from tsmrpm_bench.sim.arm import HOME
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.scene import Scene, root_frame
+
 from tsmrpm import stretch_check, tps_transfer, tsm_transfer
 
 

@@ -15,8 +15,8 @@ from dataclasses import asdict
 
 import numpy as np
 import pandas as pd
-
 from tsmrpm_bench.grid import TRAINING_STATE, StateGrid
+
 from tsmrpm import RPMConfig, tps_rpm
 
 # name -> (settings, known correspondences); "plain" is the paper's algorithm as written.

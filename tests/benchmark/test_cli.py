@@ -3,7 +3,6 @@ import sys
 
 import pandas as pd
 import pytest
-
 from tsmrpm_bench.cli import main
 
 

@@ -4,7 +4,6 @@ import json
 from pathlib import Path
 
 import pytest
-
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import BenchConfig, ConfigError, load_config, parse_config
 from tsmrpm_bench.grid import PAPER_GRID, RopeState

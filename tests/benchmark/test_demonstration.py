@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from tsmrpm_bench.demonstration import STRAIGHTEN_REACH, TASKS, load_or_record, shaft_position
 from tsmrpm_bench.sim.config import SimConfig
 

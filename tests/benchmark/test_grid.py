@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-
 from tsmrpm_bench.grid import PAPER_GRID, TRAINING_STATE, RopeState
 
 

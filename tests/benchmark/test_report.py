@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 from PIL import Image
-
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.report import PAPER_TABLE
+
 from tests.benchmark.runs import SMOKE
 
 FIGURES = (

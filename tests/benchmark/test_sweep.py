@@ -18,11 +18,11 @@ from datetime import datetime
 from pathlib import Path
 
 import pytest
-
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import load_config
 from tsmrpm_bench.sweep import process_pool, run_sweep
 from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS, TIMING_COLUMNS
+
 from tests.benchmark.runs import CRASHING_TRIAL, REPO, SMOKE, bench, bench_command, run_or_die
 
 SMOKE_STATES = 24

@@ -1,7 +1,6 @@
 import numpy as np
 import pybullet as p
 import pytest
-
 from tsmrpm_bench.grid import PAPER_GRID, StateGrid
 from tsmrpm_bench.sim.arm import HOME, _downward_quaternion, downward_orientation
 from tsmrpm_bench.sim.scene import Scene, root_frame

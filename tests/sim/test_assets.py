@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pybullet
 import pytest
-
 from tsmrpm_bench.assets import arm_urdf, table_urdf
 
 # (name, origin xyz, axis, lower deg, upper deg, velocity deg/s) of the LR Mate 200iD/7L,

@@ -3,10 +3,10 @@ import sys
 
 import numpy as np
 import pytest
-
 from tsmrpm_bench.grid import RopeState, straightening_demo
 from tsmrpm_bench.sim.execute import execute
 from tsmrpm_bench.sim.scene import Scene
+
 from tsmrpm import tps_transfer, tsm_transfer
 
 TRAINING = RopeState(0.0, 0.0, 0.0, 0.2, 90.0)

@@ -1,7 +1,6 @@
 import numpy as np
 import pybullet as p
 import pytest
-
 from tsmrpm_bench.grid import RopeState
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.scene import Scene

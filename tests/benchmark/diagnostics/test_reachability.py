@@ -1,7 +1,6 @@
 import numpy as np
-
-from tsmrpm_bench.grid import RopeState, StateGrid, straightening_demo
 from tsmrpm_bench.diagnostics.reachability import measure, plan_waypoints, workspace_coverage
+from tsmrpm_bench.grid import RopeState, StateGrid, straightening_demo
 
 
 def test_tsm_plans_of_extreme_shapes_are_reachable_waypoint_by_waypoint():

@@ -1,7 +1,6 @@
 import numpy as np
-
-from tsmrpm_bench.grid import PAPER_GRID
 from tsmrpm_bench.diagnostics.registration_quality import ends_and_order, measure, summarize
+from tsmrpm_bench.grid import PAPER_GRID
 
 
 def test_ends_and_order_reads_flips_and_folds():
