@@ -9,9 +9,10 @@ import time
 from pathlib import Path
 
 from tsmrpm_bench.grid import PAPER_GRID
-from tsmrpm_bench.methods import METHODS
 
-DEFAULT_CONFIG = Path("configs/paper.toml")
+import tsmrpm
+
+DEFAULT_CONFIG = "paper"
 
 
 class _Progress:
@@ -64,12 +65,23 @@ def _trial_ids(args: argparse.Namespace, config) -> list[int]:
     return ids
 
 
-def _run(args: argparse.Namespace) -> int:
+def _load_config(name_or_path: str):
+    """The config a --config names: a file, or a shipped config's name ("paper", "smoke")."""
+    from tsmrpm_bench import configs
     from tsmrpm_bench.config import ConfigError, load_config
+
+    try:
+        return load_config(configs.resolve(name_or_path))
+    except FileNotFoundError as error:
+        raise ConfigError(str(error)) from None
+
+
+def _run(args: argparse.Namespace) -> int:
+    from tsmrpm_bench.config import ConfigError
     from tsmrpm_bench.sweep import run_sweep, write_states
 
     try:
-        config = load_config(args.config)
+        config = _load_config(args.config)
         ids = _trial_ids(args, config)
     except (ConfigError, ValueError) as error:
         print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
@@ -116,12 +128,14 @@ def _report(args: argparse.Namespace) -> int:
 def _show(args: argparse.Namespace) -> int:
     import tempfile
 
-    from tsmrpm_bench.config import ConfigError, load_config
+    from tsmrpm_bench.config import ConfigError
+    from tsmrpm_bench.methods import METHODS
     from tsmrpm_bench.show import show
 
     try:
-        config = load_config(args.config)
+        config = _load_config(args.config)
         config.grid.state(args.trial)
+        METHODS.get(args.method)
     except (ConfigError, ValueError) as error:
         print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
         return 2
@@ -132,12 +146,24 @@ def _show(args: argparse.Namespace) -> int:
         except (OSError, RuntimeError, ValueError) as error:
             print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
             return 2
-    for key, value in result.row.items():
+    for key, value in result.row.as_dict().items():
         print(f"{key:24s} {value}")
     for path in (args.gif, args.png):
         if path:
             print(f"wrote {path}")
     return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from tsmrpm_bench.compare import CompareError, compare_runs, summary
+
+    try:
+        comparison = compare_runs(args.run_a, args.run_b)
+    except CompareError as error:
+        print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
+        return 2
+    print(summary(comparison, args.run_a, args.run_b))
+    return 0 if comparison.identical else 1
 
 
 def _registration_quality(args: argparse.Namespace) -> int:
@@ -194,6 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="tsmrpm-bench",
         description="Benchmark of TPS-RPM and TSM-RPM trajectory transfer on a rope.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {tsmrpm.__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
     run = commands.add_parser(
@@ -204,7 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
             "config; rows go to OUT/trials.csv, the run's provenance to OUT/run.json."
         ),
     )
-    run.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="TOML config")
+    run.add_argument(
+        "--config", default=DEFAULT_CONFIG, help="a TOML file, or a shipped config's name"
+    )
     run.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
     run.add_argument(
         "--workers", type=_positive, default=os.cpu_count() or 1, help="worker processes"
@@ -234,9 +263,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="replay one trial in the GUI, or headless into a GIF or a PNG strip",
         description="Run one trial of a config again and print its row.",
     )
-    show.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="TOML config")
+    show.add_argument(
+        "--config", default=DEFAULT_CONFIG, help="a TOML file, or a shipped config's name"
+    )
     show.add_argument("--trial", type=int, required=True, help="trial id")
-    show.add_argument("--method", choices=sorted(METHODS), default="tsm-rpm")
+    show.add_argument("--method", default="tsm-rpm", help="a method's name (default tsm-rpm)")
     show.add_argument("--gui", action="store_true", help="in the PyBullet GUI (needs a display)")
     show.add_argument("--gif", type=Path, help="write an animated GIF (TinyRenderer)")
     show.add_argument("--png", type=Path, help="write a strip of frames as PNG")
@@ -244,6 +275,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--demos", type=Path, help="folder of saved demonstrations (default: record one)"
     )
     show.set_defaults(handler=_show)
+
+    compare = commands.add_parser(
+        "compare",
+        help="are two runs' rows identical apart from timing; Table I's differences",
+        description=(
+            "Match the rows of two runs on (trial_id, method): list the rows one lacks and the "
+            "cells that differ (timing columns aside), and per method the paired difference "
+            "B - A of Table I's figures with 95% intervals. Exit status 0 when identical, 1 "
+            "when not."
+        ),
+    )
+    compare.add_argument("run_a", type=Path, help="a run folder (or its trials.csv)")
+    compare.add_argument("run_b", type=Path, help="another run folder")
+    compare.set_defaults(handler=_compare)
 
     quality = commands.add_parser(
         "registration-quality",

@@ -3,7 +3,8 @@
 A config has the sections below; every key is optional and defaults to the paper's benchmark.
 
 ```toml
-[run]            task, methods, seed, trials (a subset of trial ids)
+[run]            task, methods, seed, trials (a subset of trial ids), plugins (modules or
+                 Python files, relative to the config, that register methods or tasks)
 [grid]           p0_x_m, p0_y_m, theta0_deg, l0_m, theta_c_deg: a list, or {start, stop, step}
 [demonstration]  frames
 [observation]    noise_std_m, drop_fraction
@@ -21,11 +22,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tsmrpm_bench.demonstration import TASKS
 from tsmrpm_bench.grid import StateGrid
 from tsmrpm_bench.methods import METHODS
+from tsmrpm_bench.plugins import PluginError, load_plugins
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.rope import RopeConfig
+from tsmrpm_bench.tasks import TASKS
 
 from tsmrpm import RPMConfig
 
@@ -42,6 +44,7 @@ class BenchConfig:
     methods: tuple[str, ...] = ("tps-rpm", "tsm-rpm")
     seed: int = 0
     trials: tuple[int, ...] | None = None
+    plugins: tuple[str, ...] = ()
     grid: StateGrid = field(default_factory=StateGrid)
     demo_frames: int = 10
     noise_std_m: float = 0.0
@@ -69,6 +72,7 @@ class BenchConfig:
             methods=tuple(data["methods"]),
             seed=data["seed"],
             trials=None if data["trials"] is None else tuple(data["trials"]),
+            plugins=tuple(data.get("plugins", ())),
             grid=StateGrid(**{name: tuple(values) for name, values in data["grid"].items()}),
             demo_frames=data["demo_frames"],
             noise_std_m=data["noise_std_m"],
@@ -79,7 +83,7 @@ class BenchConfig:
 
 
 _SECTIONS = {
-    "run": {"task", "methods", "seed", "trials"},
+    "run": {"task", "methods", "seed", "trials", "plugins"},
     "grid": {"p0_x_m", "p0_y_m", "theta0_deg", "l0_m", "theta_c_deg"},
     "demonstration": {"frames"},
     "observation": {"noise_std_m", "drop_fraction"},
@@ -98,16 +102,19 @@ def load_config(path: str | Path) -> BenchConfig:
         raise ConfigError(f"{path}: no such config file") from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
         raise ConfigError(f"{path}: cannot read it as TOML ({error})") from None
-    return parse_config(data, str(path))
+    return parse_config(data, str(path), base=path.resolve().parent)
 
 
-def parse_config(data: dict, source: str = "<config>") -> BenchConfig:
-    """Validate TOML data (as from tomllib) into a BenchConfig."""
+def parse_config(data: dict, source: str = "<config>", base: Path | None = None) -> BenchConfig:
+    """Validate TOML data (as from tomllib) into a BenchConfig; plug-in files are relative to
+    `base` (the config file's folder; default the working directory)."""
     _check_keys(data, source)
     simulation = _simulation(data.get("simulation", {}), source)
     grid = _grid(data.get("grid", {}), source, simulation.rope.length_m)
+    plugins = _plugins(data.get("run", {}), source, base or Path.cwd())
     return BenchConfig(
         **_run(data.get("run", {}), source, len(grid)),
+        plugins=plugins,
         grid=grid,
         **_demonstration(data.get("demonstration", {}), source),
         **_observation(data.get("observation", {}), source),
@@ -130,16 +137,30 @@ def _check_keys(data: dict, source: str) -> None:
                 raise ConfigError(f"{source}: unknown key '{key}' in [{section}]")
 
 
+def _plugins(run: dict, source: str, base: Path) -> tuple[str, ...]:
+    """The plug-ins of [run] plugins, imported now (so that their names check); files as
+    absolute paths, so that workers anywhere import the same ones."""
+    plugins = run.get("plugins", [])
+    if not isinstance(plugins, list) or not all(isinstance(p, str) and p for p in plugins):
+        raise ConfigError(f"{source}: run.plugins must be a list of module names or .py paths")
+    resolved = tuple(str((base / p).resolve()) if p.endswith(".py") else p for p in plugins)
+    try:
+        load_plugins(resolved)
+    except PluginError as error:
+        raise ConfigError(f"{source}: run.plugins: {error}") from None
+    return resolved
+
+
 def _run(run: dict, source: str, grid_size: int) -> dict[str, Any]:
     settings: dict[str, Any] = {}
     if "task" in run:
-        settings["task"] = _choice(run["task"], tuple(TASKS), source, "run.task")
+        settings["task"] = _choice(run["task"], tuple(TASKS.names()), source, "run.task")
     if "methods" in run:
         methods = run["methods"]
         if not isinstance(methods, list) or not methods:
             raise ConfigError(f"{source}: run.methods must be a non-empty list of method names")
         for method in methods:
-            _choice(method, tuple(METHODS), source, "run.methods")
+            _choice(method, tuple(METHODS.names()), source, "run.methods")
         if len(set(methods)) != len(methods):
             raise ConfigError(f"{source}: run.methods lists a method twice")
         settings["methods"] = tuple(methods)

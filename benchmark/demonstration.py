@@ -8,20 +8,14 @@ frame's waypoint; frame 0 is the rope as grasped.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, is_dataclass
 from pathlib import Path
 
 import numpy as np
-from tsmrpm_bench.grid import TRAINING_STATE, RopeState
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.execute import execute
 from tsmrpm_bench.sim.scene import Scene
-
-# The straightening teacher never takes the free end farther from the root than this.
-STRAIGHTEN_REACH = 0.99
-# Winding: the rope lies straight along x and the shaft stands beside its middle.
-WIND_TRAINING_STATE = RopeState(0.0, 0.0, 0.0, 0.20, 180.0)
+from tsmrpm_bench.tasks import TASKS
 
 
 @dataclass(frozen=True)
@@ -77,98 +71,29 @@ class Demonstration:
             return demo, json.loads(str(data["settings"]))
 
 
-@dataclass(frozen=True)
-class TeacherPath:
-    """The scripted teacher's free-end waypoints (frames, 2) and gripper yaws (frames,)."""
-
-    waypoints: np.ndarray
-    yaws: np.ndarray
-
-
-@dataclass(frozen=True)
-class Task:
-    """A manipulation task: its training rope, whether a shaft stands beside the rope (in
-    training and at test), and the teacher's path for a number of frames."""
-
-    name: str
-    training_state: RopeState
-    has_shaft: bool
-    teacher: Callable[[int, SimConfig], TeacherPath]
-
-
-def shaft_position(task: str, nodes: np.ndarray, config: SimConfig) -> np.ndarray | None:
-    """Where the shaft stands for a rope lying at `nodes` (planar, root first); None for tasks
-    without one. It touches the rope's left side at the middle node, in training and at test."""
-    if not TASKS[task].has_shaft:
-        return None
-    middle = len(nodes) // 2
-    tangent = nodes[middle + 1] - nodes[middle - 1]
-    normal = np.array([-tangent[1], tangent[0]]) / np.linalg.norm(tangent)
-    return nodes[middle] + (config.shaft_radius_m + config.rope.radius_m) * normal
-
-
-def _straighten(frames: int, config: SimConfig) -> TeacherPath:
-    """Open the L's corner from theta_c to 180 deg, keeping the far side straight, but never
-    take the free end farther from the root than STRAIGHTEN_REACH of the rope's length."""
-    length, state = config.rope.length_m, TRAINING_STATE
-    t = np.linspace(0.0, 1.0, frames)
-    heading = np.radians(180.0 - state.theta_c_deg) * (1.0 - t)
-    side = length - state.l0_m
-    ends = np.column_stack([state.l0_m + side * np.cos(heading), side * np.sin(heading)])
-    reach = np.linalg.norm(ends, axis=1)
-    ends *= np.minimum(1.0, STRAIGHTEN_REACH * length / reach)[:, None]
-    return TeacherPath(waypoints=ends, yaws=heading)
-
-
-def _wind(frames: int, config: SimConfig) -> TeacherPath:
-    """Swing the free end about the shaft until the far half has wrapped a quarter turn around
-    it (the rope leaves the shaft's side heading +y), keeping 5 mm of slack."""
-    length = config.rope.length_m
-    t = np.linspace(0.0, 1.0, frames)
-    nodes = WIND_TRAINING_STATE.nodes(length, config.rope.segments)
-    centre = shaft_position("wind", nodes, config)
-    wrap = config.shaft_radius_m + config.rope.radius_m
-    start = np.array([length / 2, -centre[1]])
-    end = np.array([wrap, length / 2 - np.pi / 2 * wrap])
-    angle = np.arctan2(start[1], start[0]) + t * (
-        np.arctan2(end[1], end[0]) - np.arctan2(start[1], start[0])
-    )
-    reach = np.linalg.norm(start) + t * (np.linalg.norm(end) - np.linalg.norm(start)) - 0.005
-    ends = centre + reach[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
-    return TeacherPath(waypoints=ends, yaws=np.radians(90.0) * t)
-
-
-TASKS = {
-    task.name: task
-    for task in (
-        Task("straighten", TRAINING_STATE, has_shaft=False, teacher=_straighten),
-        Task("wind", WIND_TRAINING_STATE, has_shaft=True, teacher=_wind),
-    )
-}
-
-
-def record(task: str, frames: int, scene: Scene) -> Demonstration:
-    """Perform `task` on its training rope in `scene`; raises RuntimeError if it fails."""
-    config = scene.config
-    nodes = TASKS[task].training_state.nodes(config.rope.length_m, config.rope.segments)
-    path = TASKS[task].teacher(frames, config)
-    shaft = shaft_position(task, nodes, config)
+def record(task_name: str, frames: int, scene: Scene) -> Demonstration:
+    """Perform the task on its training rope in `scene`; raises RuntimeError if it fails.
+    The free gripper holds the training rope's free end."""
+    config, task = scene.config, TASKS.get(task_name)
+    state = task.training_state
+    nodes = state.nodes(config.rope.length_m, config.rope.segments)
+    path = task.teacher(frames, config)
     result = execute(
         scene,
         nodes,
-        (0.0, 0.0, 0.0),
+        state.root_pose,
         config.rope.segments,
         path.waypoints,
         path.yaws,
-        shaft_xy=None if shaft is None else tuple(shaft),
+        fixtures=task.fixtures(nodes, config),
     )
     if result.status != "ok" or result.severed or len(result.frame_nodes) != frames:
         raise RuntimeError(
-            f"The {task} demonstration failed: status {result.status}, severed "
+            f"The {task_name} demonstration failed: status {result.status}, severed "
             f"{result.severed}, {len(result.frame_nodes)} of {frames} frames. {result.error}"
         )
     return Demonstration(
-        task=task,
+        task=task_name,
         grasp_index=config.rope.segments,
         nodes=result.frame_nodes,
         tcp_positions=result.frame_tcp_positions,
@@ -181,7 +106,10 @@ def load_or_record(folder: Path, task: str, frames: int, config: SimConfig) -> D
     """The demonstration saved in `folder` (OUT/demos) if it was recorded with these settings;
     recorded and saved otherwise. A saved one with other settings is an error."""
     path = Path(folder) / f"{task}.npz"
-    settings = {"task": task, "frames": frames, "simulation": asdict(config)}
+    owner = TASKS.get(task)
+    task_settings = asdict(owner) if is_dataclass(owner) else repr(owner)
+    settings = {"task": task, "task_settings": task_settings, "frames": frames}
+    settings["simulation"] = asdict(config)
     settings = json.loads(json.dumps(settings))
     if path.exists():
         demo, saved = Demonstration.load(path)

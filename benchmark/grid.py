@@ -6,9 +6,9 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+from tsmrpm_bench.sim.rope import RopeConfig
 
-ROPE_LENGTH_M = 0.40
-ROPE_SEGMENTS = 20
+_ROPE = RopeConfig()  # the paper's rope: 40 cm in twenty segments
 
 
 @dataclass(frozen=True)
@@ -22,7 +22,12 @@ class RopeState:
     l0_m: float
     theta_c_deg: float
 
-    def nodes(self, length_m: float = ROPE_LENGTH_M, segments: int = ROPE_SEGMENTS) -> np.ndarray:
+    @property
+    def root_pose(self) -> tuple[float, float, float]:
+        """Where the root lies and heads: (x, y, theta0 in radians), as the scene takes it."""
+        return (self.p0_x_m, self.p0_y_m, float(np.radians(self.theta0_deg)))
+
+    def nodes(self, length_m: float = _ROPE.length_m, segments: int = _ROPE.segments) -> np.ndarray:
         """The segment end points, (segments + 1, 2), ordered from the root."""
         arc = np.linspace(0.0, length_m, segments + 1)
         heading = np.radians(self.theta0_deg)

@@ -1,119 +1,225 @@
-"""The transfer methods a sweep compares, and the plans they produce from a demonstration.
+"""Transfer methods: each one object behind a small protocol, registered by name.
 
-Methods that use the same Cartesian registration (TPS-RPM and the Cartesian TSM-RPM, Eq. 13)
-share one registration per test scene; each method's `registration_s` is that registration's
-time plus its own transfer, i.e. what the method alone would have cost.
+A method declares the registration it plans from (a :class:`RegistrationRequest`, or None if
+it registers on its own) and turns a demonstration and an observation into a :class:`Plan`.
+Methods whose requests are equal share one registration per trial: the request is the key,
+so two methods share only what really is the same registration. A method's
+`registration_s` is that registration's time plus its own planning, i.e. what the method
+alone would have cost.
+
+Adding a method is one file that calls :func:`register_method` (see :mod:`plugins`).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from tsmrpm_bench.demonstration import Demonstration
+from tsmrpm_bench.plugins import Registry
 
 from tsmrpm import Registration, RPMConfig, tps_rpm, tsm_transfer
 from tsmrpm.transfer import warp_poses
 
 
 @dataclass(frozen=True)
-class Method:
-    """A row-producing method: `transfer` is "tps" (Eq. 8-9) or "tsm" (Eq. 10-13)."""
+class Observation:
+    """What the robot knows of a test rope when it plans.
 
-    name: str
-    transfer: str
-    anchored: bool = False  # the roots are known to correspond: fixed_pairs=[(0, 0)]
-    variant: str = "cartesian"  # TSM-RPM's mapping: "cartesian" (Eq. 13) or "tangent" (Eq. 10)
+    Attributes
+    ----------
+    points : (N', 2) array
+        The observed point cloud, root first (the root is always seen).
+    rope_length_m : float
+        The physical rope's length, which a robot knows without seeing it.
+    """
 
-
-METHODS = {
-    method.name: method
-    for method in (
-        Method("tps-rpm", "tps"),
-        Method("tsm-rpm", "tsm"),
-        Method("tps-rpm-anchored", "tps", anchored=True),
-        Method("tsm-rpm-anchored", "tsm", anchored=True),
-        Method("tsm-rpm-tangent", "tsm", variant="tangent"),
-    )
-}
+    points: np.ndarray
+    rope_length_m: float
 
 
 @dataclass(frozen=True)
 class Plan:
-    """What a method tells the robot: which node to grasp and where to take it.
+    """What a method tells the robot: which observed point to grasp and where to take it.
 
     Attributes
     ----------
     grasp_index : int
-        Index into the observed cloud of the node the free arm grasps.
+        Index into ``observation.points`` of the point the free arm grasps.
     waypoints : (T, 3) array
         The free TCP's positions, one per demonstration frame.
     yaws : (T,) array
         The free gripper's yaw about the vertical at each waypoint.
-    registration_s : float
-        Seconds of registration and transfer.
     """
 
     grasp_index: int
     waypoints: np.ndarray
     yaws: np.ndarray
+
+
+@dataclass(frozen=True)
+class RegistrationRequest:
+    """TPS-RPM of the demonstration's first frame (planar) onto the observed points.
+
+    Equal requests are one registration: methods declaring the same request share it.
+    """
+
+    config: RPMConfig
+    fixed_pairs: tuple[tuple[int, int], ...] = ()
+
+    def register(self, demonstration: Demonstration, observation: Observation) -> Registration:
+        return tps_rpm(
+            demonstration.nodes[0, :, :2],
+            observation.points,
+            self.config,
+            fixed_pairs=list(self.fixed_pairs) or None,
+        )
+
+
+@runtime_checkable
+class Method(Protocol):
+    """The protocol of a transfer method."""
+
+    name: str
+
+    def registration(self, config: RPMConfig) -> RegistrationRequest | None:
+        """The shared registration this method plans from, under the run's `config`."""
+
+    def plan(
+        self,
+        demonstration: Demonstration,
+        observation: Observation,
+        registration: Registration | None,
+        config: RPMConfig,
+    ) -> Plan:
+        """The plan for `observation`; `registration` is the result of the request."""
+
+
+METHODS: Registry[Method] = Registry("method")
+
+
+def register_method(method: Method) -> Method:
+    """Make `method` available by its name (to configs, `show` and the report)."""
+    if not isinstance(method, Method):
+        raise TypeError(
+            f"Expected a method with `name`, `registration` and `plan`, got {type(method)!r}."
+        )
+    return METHODS.register(method)
+
+
+@dataclass(frozen=True)
+class PlannedMethod:
+    """One method's outcome of planning: a plan and its cost, or the error that stopped it."""
+
+    plan: Plan | None
     registration_s: float
+    error: Exception | None = None
 
 
 def make_plans(
-    methods: tuple[str, ...], demo: Demonstration, observed: np.ndarray, config: RPMConfig
-) -> dict[str, Plan | Exception]:
-    """A plan per method name for the observed test cloud (N', 2), root first; a method that
-    fails gets the exception instead, and the others still get their plans."""
-    train = demo.nodes[:, :, :2]
-    registrations: dict[bool, tuple[Registration, float] | Exception] = {}
-    plans: dict[str, Plan | Exception] = {}
+    methods: tuple[str, ...],
+    demonstration: Demonstration,
+    observation: Observation,
+    config: RPMConfig,
+) -> dict[str, PlannedMethod]:
+    """Plan every method; a method that fails gets its error, and the others still plan."""
+    shared: dict[RegistrationRequest, tuple[Registration | None, float, Exception | None]] = {}
+    planned = {}
     for name in methods:
-        method = METHODS[name]
-        pairs = [(0, 0)] if method.anchored else None
-        shared = method.transfer == "tps" or method.variant == "cartesian"
-        if shared and method.anchored not in registrations:
-            started = time.perf_counter()
-            try:
-                registration = tps_rpm(train[0], observed, config, fixed_pairs=pairs)
-                registrations[method.anchored] = (registration, time.perf_counter() - started)
-            except Exception as error:  # noqa: BLE001 - every method sharing it fails
-                registrations[method.anchored] = error
+        method = METHODS.get(name)
         try:
-            plans[name] = _plan(method, demo, observed, config, registrations)
+            request = method.registration(config)
         except Exception as error:  # noqa: BLE001 - the method fails, the trial goes on
-            plans[name] = error
-    return plans
+            planned[name] = PlannedMethod(None, float("nan"), error)
+            continue
+        registration, seconds, failure = None, 0.0, None
+        if request is not None:
+            if request not in shared:
+                started = time.perf_counter()
+                try:
+                    result = request.register(demonstration, observation)
+                    shared[request] = (result, time.perf_counter() - started, None)
+                except Exception as error:  # noqa: BLE001 - every method sharing it fails
+                    shared[request] = (None, time.perf_counter() - started, error)
+            registration, seconds, failure = shared[request]
+        if failure is not None:
+            planned[name] = PlannedMethod(None, seconds, failure)
+            continue
+        started = time.perf_counter()
+        try:
+            plan = method.plan(demonstration, observation, registration, config)
+            planned[name] = PlannedMethod(plan, seconds + time.perf_counter() - started)
+        except Exception as error:  # noqa: BLE001 - the method fails, the trial goes on
+            planned[name] = PlannedMethod(None, seconds + time.perf_counter() - started, error)
+    return planned
 
 
-def _plan(method: Method, demo, observed, config, registrations) -> Plan:
-    pairs = [(0, 0)] if method.anchored else None
-    shared = registrations.get(method.anchored, (None, 0.0))
-    if isinstance(shared, Exception):
-        raise shared
-    registration, seconds = shared
-    started = time.perf_counter()
-    if method.transfer == "tps":
-        warped = warp_poses(registration, demo.tcp_positions, demo.tcp_rotations)
+def _root_pairs(anchored: bool) -> tuple[tuple[int, int], ...]:
+    return ((0, 0),) if anchored else ()
+
+
+def _yaws(rotations: np.ndarray) -> np.ndarray:
+    return np.unwrap(np.arctan2(rotations[:, 1, 0], rotations[:, 0, 0]))
+
+
+@dataclass(frozen=True)
+class TpsRpm:
+    """TPS-RPM trajectory transfer (Eq. 8-9): the gripper poses warped by the registration;
+    the grasp is the observed point nearest the first warped waypoint."""
+
+    name: str = "tps-rpm"
+    anchored: bool = False  # the roots are known to correspond: fixed_pairs=[(0, 0)]
+
+    def registration(self, config: RPMConfig) -> RegistrationRequest:
+        return RegistrationRequest(config, _root_pairs(self.anchored))
+
+    def plan(self, demonstration, observation, registration, config) -> Plan:
+        warped = warp_poses(registration, demonstration.tcp_positions, demonstration.tcp_rotations)
         waypoints = warped.positions
-        yaws = np.arctan2(warped.rotations[:, 1, 0], warped.rotations[:, 0, 0])
-        grasp = int(np.argmin(np.linalg.norm(observed - waypoints[0, :2], axis=1)))
-    else:
+        grasp = int(np.argmin(np.linalg.norm(observation.points - waypoints[0, :2], axis=1)))
+        return Plan(grasp, waypoints, _yaws(warped.rotations))
+
+
+@dataclass(frozen=True)
+class TsmRpm:
+    """TSM-RPM trajectory transfer (Eq. 10-13): training tangents mapped onto the observed
+    rope, the grasp by Eq. (11), the path integrated along the rope (Eq. 12)."""
+
+    name: str = "tsm-rpm"
+    anchored: bool = False
+    variant: str = "cartesian"  # "cartesian" (Eq. 13, shares TPS-RPM's registration) or "tangent"
+
+    def registration(self, config: RPMConfig) -> RegistrationRequest | None:
+        if self.variant != "cartesian":
+            return None  # the tangent variant registers the tangent graphs itself
+        return RegistrationRequest(config, _root_pairs(self.anchored))
+
+    def plan(self, demonstration, observation, registration, config) -> Plan:
         transfer = tsm_transfer(
-            demo.nodes[:, :, :2],
-            observed,
-            demo.grasp_index,
+            demonstration.nodes[:, :, :2],
+            observation.points,
+            demonstration.grasp_index,
             config=replace(config, rotation_starts=1),  # used by the tangent variant only
-            variant=method.variant,
-            fixed_pairs=pairs if registration is None else None,
+            variant=self.variant,
+            fixed_pairs=None
+            if registration is not None
+            else list(_root_pairs(self.anchored)) or None,
             registration=registration,
         )
-        waypoints = np.hstack([transfer.positions, demo.tcp_positions[:, 2:]])
-        yaws = np.arctan2(transfer.rotations[:, 1, 0], transfer.rotations[:, 0, 0])
-        grasp = transfer.grasp_index
-    seconds += time.perf_counter() - started
-    return Plan(grasp, waypoints, np.unwrap(yaws), seconds)
+        waypoints = np.hstack([transfer.positions, demonstration.tcp_positions[:, 2:]])
+        return Plan(transfer.grasp_index, waypoints, _yaws(transfer.rotations))
+
+
+for _method in (
+    TpsRpm(),
+    TsmRpm(),
+    TpsRpm("tps-rpm-anchored", anchored=True),
+    TsmRpm("tsm-rpm-anchored", anchored=True),
+    TsmRpm("tsm-rpm-tangent", variant="tangent"),
+):
+    register_method(_method)
 
 
 def max_gripper_distance(root: np.ndarray, grasp: np.ndarray, waypoints: np.ndarray) -> float:

@@ -18,7 +18,10 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from tsmrpm_bench.config import BenchConfig  # noqa: E402
 from tsmrpm_bench.demonstration import Demonstration  # noqa: E402
+from tsmrpm_bench.methods import METHODS  # noqa: E402
+from tsmrpm_bench.plugins import PluginError, load_plugins  # noqa: E402
 from tsmrpm_bench.sim.render import save_snapshot, snapshot  # noqa: E402
+from tsmrpm_bench.sim.rope import RopeConfig  # noqa: E402
 from tsmrpm_bench.sim.scene import Scene  # noqa: E402
 from tsmrpm_bench.trial import STATE_COLUMNS, replay  # noqa: E402
 
@@ -36,7 +39,6 @@ PAPER_TABLE = {
     },
 }
 PAPER_TRIALS = 7350
-ROPE_LENGTH_M = 0.40  # when the run's config is not at hand
 STATE_LABELS = {
     "p0_x_m": "P0 x (m)",
     "p0_y_m": "P0 y (m)",
@@ -151,7 +153,7 @@ def write_report(out: Path) -> list[Path]:
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     config, demo = _run_config(out)
-    rope_length_m = config.simulation.rope.length_m if config else ROPE_LENGTH_M
+    rope_length_m = (config.simulation.rope if config else RopeConfig()).length_m
     with_paper = config is None or config.task == "straighten"
     table = table1(trials, with_paper)
     table.to_csv(out / "table1.csv", index=False)
@@ -171,6 +173,8 @@ def write_report(out: Path) -> list[Path]:
         )
     elif showcase is None:
         notes.append("No trial ran ok with every method, so no trial is shown.")
+    elif unknown := sorted(set(trials["method"]) - set(METHODS.names())):
+        notes.append(f"No trial is replayed: methods {', '.join(unknown)} are not registered.")
     else:
         written += _trial_figures(
             showcase, list(dict.fromkeys(trials["method"])), config, demo, figures
@@ -193,6 +197,10 @@ def _run_config(out: Path) -> tuple[BenchConfig | None, Demonstration | None]:
     if not run.exists():
         return None, None
     config = BenchConfig.from_dict(json.loads(run.read_text())["config"])
+    try:
+        load_plugins(config.plugins)
+    except PluginError as error:
+        raise ReportError(f"{run}: the run's plug-ins cannot be loaded: {error}") from None
     demo_path = out / "demos" / f"{config.task}.npz"
     if not demo_path.exists():
         return config, None
@@ -299,11 +307,11 @@ def _trial_frames(trial_id, demo: Demonstration, replays: dict, path: Path) -> P
     for ax, (method, run) in zip(axes[1:], replays.items(), strict=True):
         execution = run.execution
         _draw_frames(ax, execution.frame_nodes, run.plan.waypoints, execution.final_nodes)
-        ax.plot(*run.observation.points.T, "k:", lw=1, label="observed rope")
+        ax.plot(*run.observed.observation.points.T, "k:", lw=1, label="observed rope")
         row = run.row
         ax.set_title(
-            f"{method}: max gripper distance {row['max_gripper_distance_m']:.3f} m"
-            + (", severed" if row["severed"] else "")
+            f"{method}: max gripper distance {row.max_gripper_distance_m:.3f} m"
+            + (", severed" if row.severed else "")
         )
     for ax in axes:
         ax.set_aspect("equal")
@@ -333,7 +341,7 @@ def _tangent_graphs(trial_id, demo: Demonstration, replays: dict, path: Path) ->
     first = next(iter(replays.values()))
     curves = {
         "training": demo.nodes[0, :, :2],
-        f"test (trial {trial_id})": first.observation.points,
+        f"test (trial {trial_id})": first.observed.observation.points,
     }
     for label, curve in curves.items():
         left.plot(*_tangent_graph(curve), marker="o", ms=3, label=label)
@@ -345,7 +353,7 @@ def _tangent_graphs(trial_id, demo: Demonstration, replays: dict, path: Path) ->
     )
     left.legend()
     right.plot(*_tangent_graph(demo.final_nodes[:, :2]), marker="o", ms=3, label="training")
-    heading = float(first.row["theta0_deg"])
+    heading = float(first.row.theta0_deg)
     for method, run in replays.items():
         arc, angle = _tangent_graph(run.execution.final_nodes[:, :2])
         right.plot(arc, angle - heading, marker="o", ms=3, label=method)

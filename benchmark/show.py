@@ -11,7 +11,7 @@ from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import load_or_record
 from tsmrpm_bench.sim.render import snapshot
 from tsmrpm_bench.sim.scene import Scene
-from tsmrpm_bench.trial import Replay, replay
+from tsmrpm_bench.trial import TrialOutcome, replay
 
 FRAME_EVERY_S = 0.05  # simulated seconds between rendered frames
 STRIP_FRAMES = 6
@@ -25,7 +25,7 @@ def show(
     gui: bool = False,
     gif: Path | None = None,
     png: Path | None = None,
-) -> Replay:
+) -> TrialOutcome:
     """Run the trial; in the GUI at real time, rendering frames for `gif` and `png`."""
     demo = load_or_record(demos, config.task, config.demo_frames, config.simulation)
     images: list[np.ndarray] = []

@@ -3,9 +3,10 @@
 Rows are appended to `OUT/rows.csv` (flushed) as each state finishes, so killing the run loses
 only the states in flight, and `resume=True` runs exactly the missing ones. At the end
 `OUT/trials.csv` holds every row sorted by (trial_id, method). The runner is written against
-`concurrent.futures.Executor`; the default is a process pool with one PyBullet client per
-worker. A worker that dies takes its in-flight states with it: they are rerun one at a time in
-a fresh pool, and the one that kills its worker again becomes an error row.
+`concurrent.futures.Executor`: it submits a picklable :class:`TrialRunner`, which builds its
+scene once per process, so any executor runs it; the default is a pool of spawned processes.
+A process pool's worker that dies takes its in-flight states with it: they are rerun one at a
+time in a fresh pool, and the one that kills its worker again becomes an error row.
 """
 
 from __future__ import annotations
@@ -26,9 +27,8 @@ from importlib import metadata
 from pathlib import Path
 
 from tsmrpm_bench.config import BenchConfig
-from tsmrpm_bench.demonstration import Demonstration, load_or_record
-from tsmrpm_bench.sim.scene import Scene
-from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS, make_row, run_state, state_columns
+from tsmrpm_bench.demonstration import load_or_record
+from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS, TrialRow, TrialRunner, state_columns
 
 ROWS = "rows.csv"
 TRIALS = "trials.csv"
@@ -36,34 +36,11 @@ STATES = "states.csv"
 RUN = "run.json"
 
 _MAX_FRUITLESS_POOLS = 3
-_worker: tuple[BenchConfig, Demonstration, Scene] | None = None
 
 
-def _init_worker(config: BenchConfig, demo: Demonstration) -> None:
-    global _worker
-    _worker = (config, demo, Scene(config.simulation))
-
-
-def _run_in_worker(trial_id: int) -> list[dict]:
-    config, demo, scene = _worker
-    return run_state(trial_id, config, demo, scene)
-
-
-# One BLAS thread per worker: the workers already fill the cores, and threaded BLAS sums in a
-# varying order, which would make rows differ in their last digits from run to run.
-_SERIAL_BLAS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def process_pool(workers: int, config: BenchConfig, demo: Demonstration) -> Executor:
+def process_pool(workers: int) -> Executor:
     """The default executor: `workers` spawned processes, each with its own PyBullet client."""
-    for variable in _SERIAL_BLAS:
-        os.environ[variable] = "1"  # read by the spawned workers when they start
-    return ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=multiprocessing.get_context("spawn"),
-        initializer=_init_worker,
-        initargs=(config, demo),
-    )
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
 
 
 def write_states(config: BenchConfig, trial_ids: Iterable[int], out: Path) -> Path:
@@ -93,8 +70,8 @@ class RowLog:
             self.writer.writeheader()
             self.file.flush()
 
-    def append(self, rows: list[dict]) -> None:
-        self.writer.writerows(rows)
+    def append(self, rows: list[TrialRow]) -> None:
+        self.writer.writerows(row.as_dict() for row in rows)
         self.file.flush()
         os.fsync(self.file.fileno())
 
@@ -116,10 +93,11 @@ def run_sweep(
     trial_ids: list[int],
     workers: int,
     resume: bool = False,
-    executor_factory: Callable[[int, BenchConfig, Demonstration], Executor] = process_pool,
+    executor_factory: Callable[[int], Executor] = process_pool,
     progress: Callable[[int, int], None] | None = None,
 ) -> dict:
-    """Run every state in `trial_ids` not yet in OUT (all methods); returns run.json's data."""
+    """Run every state in `trial_ids` not yet in OUT (all methods); returns run.json's data.
+    `executor_factory(workers)` makes the executor (any `concurrent.futures.Executor`)."""
     out.mkdir(parents=True, exist_ok=True)
     started = time.time()
     rows_path = out / ROWS
@@ -145,7 +123,7 @@ def run_sweep(
     }
     (out / RUN).write_text(json.dumps(info, indent=2) + "\n")
     try:
-        _run_all(todo, config, demo, workers, executor_factory, log, progress)
+        _run_all(todo, config, TrialRunner(config, demo), workers, executor_factory, log, progress)
     finally:
         log.close()
     wanted = set(trial_ids)
@@ -166,7 +144,7 @@ def run_sweep(
     return info
 
 
-def _run_all(todo, config, demo, workers, executor_factory, log, progress) -> None:
+def _run_all(todo, config, runner, workers, executor_factory, log, progress) -> None:
     total, finished = len(todo), 0
     pending = list(reversed(todo))  # popped from the end: ascending trial ids
     suspects: list[int] = []  # states in flight when a worker died: rerun one at a time
@@ -174,12 +152,12 @@ def _run_all(todo, config, demo, workers, executor_factory, log, progress) -> No
     while pending or suspects:
         alone = bool(suspects)
         queue = suspects if alone else pending
-        executor = executor_factory(1 if alone else workers, config, demo)
+        executor = executor_factory(1 if alone else workers)
         in_flight: dict[Future, int] = {}
         try:
             while queue or in_flight:
                 while queue and len(in_flight) < (1 if alone else 2 * workers):
-                    future = executor.submit(_run_in_worker, queue[-1])
+                    future = executor.submit(runner, queue[-1])
                     in_flight[future] = queue.pop()
                 done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                 for future in done:
@@ -212,10 +190,10 @@ def _run_all(todo, config, demo, workers, executor_factory, log, progress) -> No
             executor.shutdown(wait=True, cancel_futures=True)
 
 
-def _crash_rows(trial_id: int, config: BenchConfig) -> list[dict]:
+def _crash_rows(trial_id: int, config: BenchConfig) -> list[TrialRow]:
     base = state_columns(trial_id, config, config.grid.state(trial_id))
     message = "the worker process died running this trial"
-    return [make_row(base, method, status="error", error=message) for method in config.methods]
+    return [TrialRow(**base, method=m, status="error", error=message) for m in config.methods]
 
 
 def _finished_states(rows: list[dict], methods: tuple[str, ...]) -> set[int]:

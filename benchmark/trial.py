@@ -1,69 +1,88 @@
 """One trial: a test rope state, observed, planned by each method, executed and measured.
 
-`run_state` returns one row per method (the columns of `COLUMNS`, SI units); whatever goes
-wrong becomes the row's status and error message, never an exception.
+:func:`run_state` is the one trial path: the sweep and the replay both call it. It returns a
+:class:`TrialOutcome` per method, whose `row` is a typed :class:`TrialRow` (the CSV columns
+derive from its fields). Whatever goes wrong becomes the row's status and error message,
+never an exception: `error` (planning, execution or metric), `unplannable` (a plan the robot
+must not be sent: it grasps the root, which the other arm holds), or what the simulation
+says (`unreachable`, `sim_error`).
 """
 
 from __future__ import annotations
 
+import threading
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 from tsmrpm_bench.config import BenchConfig
-from tsmrpm_bench.demonstration import Demonstration, shaft_position
+from tsmrpm_bench.demonstration import Demonstration
 from tsmrpm_bench.grid import RopeState
-from tsmrpm_bench.methods import Plan, make_plans, max_gripper_distance
+from tsmrpm_bench.methods import Observation, Plan, make_plans, max_gripper_distance
+from tsmrpm_bench.plugins import load_plugins
 from tsmrpm_bench.sim.execute import Execution, execute
 from tsmrpm_bench.sim.scene import Scene, root_frame
+from tsmrpm_bench.tasks import TASKS
 
-from tsmrpm import shape_distortion
 
+@dataclass(frozen=True)
+class TrialRow:
+    """One row of trials.csv: a (trial, method) pair, SI units; None is an empty cell."""
+
+    trial_id: int
+    task: str
+    method: str
+    p0_x_m: float
+    p0_y_m: float
+    theta0_deg: float
+    l0_m: float
+    theta_c_deg: float
+    registration_s: float | None = None
+    distortion: float | None = None
+    max_gripper_distance_m: float | None = None
+    overstretched: int | None = None
+    max_executed_distance_m: float | None = None
+    severed: int | None = None
+    severed_frame: int | None = None
+    grasp_index: int | None = None
+    ik_max_error_m: float | None = None
+    sim_steps: int | None = None
+    status: str = "ok"
+    error: str = ""
+    wall_s: float | None = None
+
+    def as_dict(self) -> dict:
+        """The row as the CSV writes it."""
+        return {key: "" if value is None else value for key, value in asdict(self).items()}
+
+
+COLUMNS = tuple(f.name for f in fields(TrialRow))
 STATE_COLUMNS = ("p0_x_m", "p0_y_m", "theta0_deg", "l0_m", "theta_c_deg")
-COLUMNS = (
-    "trial_id",
-    "task",
-    "method",
-    *STATE_COLUMNS,
-    "registration_s",
-    "distortion",
-    "max_gripper_distance_m",
-    "overstretched",
-    "max_executed_distance_m",
-    "severed",
-    "severed_frame",
-    "grasp_index",
-    "ik_max_error_m",
-    "sim_steps",
-    "status",
-    "error",
-    "wall_s",
-)
 TIMING_COLUMNS = ("registration_s", "wall_s")
 
 
 @dataclass(frozen=True)
-class Observation:
-    """The observed point cloud of a test rope.
+class ObservedState:
+    """A test rope and what the robot sees of it.
 
     Attributes
     ----------
-    points : (N', 2) array
-        The observed nodes, root first.
+    observation : Observation
+        What the methods plan from.
     node_indices : (N',) array
-        The rope node each point belongs to.
+        The rope node each observed point belongs to.
     nodes : (N + 1, 2) array
         Where the rope's nodes really are.
     """
 
-    points: np.ndarray
+    observation: Observation
     node_indices: np.ndarray
     nodes: np.ndarray
 
 
-def observe(state: RopeState, trial_id: int, config: BenchConfig) -> Observation:
+def observe(state: RopeState, trial_id: int, config: BenchConfig) -> ObservedState:
     """Observe the test rope of `state`: Gaussian noise and dropped points, seeded per trial
     with ``np.random.default_rng([seed, trial_id])``; the root is always seen."""
     rope = config.simulation.rope
@@ -73,124 +92,125 @@ def observe(state: RopeState, trial_id: int, config: BenchConfig) -> Observation
     kept = np.flatnonzero(
         (rng.random(len(nodes)) >= config.drop_fraction) | (np.arange(len(nodes)) == 0)
     )
-    return Observation(points=noisy[kept], node_indices=kept, nodes=nodes)
+    observation = Observation(points=noisy[kept], rope_length_m=rope.length_m)
+    return ObservedState(observation=observation, node_indices=kept, nodes=nodes)
 
 
-def run_state(trial_id: int, config: BenchConfig, demo: Demonstration, scene: Scene) -> list[dict]:
-    """Rows for every method of `config` on state `trial_id` (the columns of COLUMNS)."""
+@dataclass(frozen=True)
+class TrialOutcome:
+    """Everything one (state, method) trial produced: its row, and where they exist the plan
+    and the execution (with the rope at every frame)."""
+
+    row: TrialRow
+    observed: ObservedState | None
+    plan: Plan | None
+    execution: Execution | None
+
+
+def run_state(
+    trial_id: int,
+    config: BenchConfig,
+    demo: Demonstration,
+    scene: Scene,
+    methods: tuple[str, ...] | None = None,
+    on_tick: Callable[[], None] | None = None,
+) -> list[TrialOutcome]:
+    """Observe state `trial_id`, plan it with each of `methods` (default: the config's),
+    execute and measure each plan. A row's `wall_s` is its own execution and metric plus an
+    equal share of the state's observation and planning."""
+    methods = config.methods if methods is None else methods
     started = time.perf_counter()
     state = config.grid.state(trial_id)
     base = state_columns(trial_id, config, state)
     try:
-        observation = observe(state, trial_id, config)
-        plans = make_plans(config.methods, demo, observation.points, config.registration)
+        observed = observe(state, trial_id, config)
+        plans = make_plans(methods, demo, observed.observation, config.registration)
     except Exception as error:  # noqa: BLE001 - a failed trial is a row
         seconds = time.perf_counter() - started
         return [
-            make_row(base, method, status="error", error=_message(error), wall_s=seconds)
-            for method in config.methods
+            TrialOutcome(
+                TrialRow(**base, method=m, status="error", error=_message(error), wall_s=seconds),
+                None,
+                None,
+                None,
+            )
+            for m in methods
         ]
-    planning_s = time.perf_counter() - started
-    rows = []
-    for method in config.methods:
+    shared_s = (time.perf_counter() - started) / len(methods)
+    outcomes = []
+    for method in methods:
         method_started = time.perf_counter()
-        plan = plans[method]
-        if isinstance(plan, Exception):
-            row = make_row(base, method, status="error", error=_message(plan))
+        planned = plans[method]
+        if planned.error is not None:
+            row = TrialRow(**base, method=method, status="error", error=_message(planned.error))
+            outcome = TrialOutcome(row, observed, None, None)
         else:
             try:
-                row, _ = _execute(base, method, plan, state, observation, demo, config, scene)
+                outcome = _execute(
+                    base, method, planned.plan, planned.registration_s, state, observed, demo,
+                    config, scene, on_tick,
+                )  # fmt: skip
             except Exception as error:  # noqa: BLE001 - a failed trial is a row
-                row = make_row(base, method, status="error", error=_message(error))
-        row["wall_s"] = time.perf_counter() - method_started + planning_s / len(config.methods)
-        rows.append(row)
-    return rows
-
-
-@dataclass(frozen=True)
-class Replay:
-    """One trial run again with everything it produced: its row, the method's plan, the
-    execution (with the rope at every frame) and the observed cloud."""
-
-    row: dict
-    plan: Plan
-    execution: Execution
-    observation: Observation
-
-
-def replay(
-    trial_id: int,
-    method: str,
-    config: BenchConfig,
-    demo: Demonstration,
-    scene: Scene,
-    on_tick: Callable[[], None] | None = None,
-) -> Replay:
-    """Run one (state, method) trial as the sweep does; exceptions propagate."""
-    state = config.grid.state(trial_id)
-    base = state_columns(trial_id, config, state)
-    started = time.perf_counter()
-    observation = observe(state, trial_id, config)
-    plan = make_plans((method,), demo, observation.points, config.registration)[method]
-    if isinstance(plan, Exception):
-        raise plan
-    row, execution = _execute(base, method, plan, state, observation, demo, config, scene, on_tick)
-    row["wall_s"] = time.perf_counter() - started
-    return Replay(row=row, plan=plan, execution=execution, observation=observation)
+                row = TrialRow(**base, method=method, status="error", error=_message(error))
+                outcome = TrialOutcome(row, observed, planned.plan, None)
+        wall_s = time.perf_counter() - method_started + shared_s
+        outcomes.append(_with(outcome, wall_s=wall_s))
+    return outcomes
 
 
 def _execute(
-    base, method, plan: Plan, state, observation, demo, config, scene, on_tick=None
-) -> tuple[dict, Execution]:
-    root_pose = (state.p0_x_m, state.p0_y_m, np.radians(state.theta0_deg))
-    nodes = observation.nodes
-    grasp_index = int(observation.node_indices[plan.grasp_index])
-    shaft = shaft_position(config.task, nodes, config.simulation)
+    base, method, plan: Plan, registration_s, state, observed, demo, config, scene, on_tick
+) -> TrialOutcome:
+    rope, task = config.simulation.rope, TASKS.get(config.task)
+    nodes = observed.nodes
+    grasp_index = int(observed.node_indices[plan.grasp_index])
     planned_distance = max_gripper_distance(nodes[0], nodes[grasp_index], plan.waypoints)
+    planned = dict(
+        registration_s=registration_s,
+        max_gripper_distance_m=planned_distance,
+        overstretched=int(rope.is_overstretched(planned_distance)),
+        grasp_index=grasp_index,
+    )
+    if grasp_index == 0:
+        message = "the plan grasps the root, which the other arm holds"
+        row = TrialRow(**base, method=method, **planned, status="unplannable", error=message)
+        return TrialOutcome(row, observed, plan, None)
     result = execute(
         scene,
         nodes,
-        root_pose,
+        state.root_pose,
         grasp_index,
         plan.waypoints,
         plan.yaws,
-        shaft_xy=None if shaft is None else tuple(shaft),
+        fixtures=task.fixtures(nodes, config.simulation),
         on_tick=on_tick,
     )
     status, error, distortion = result.status, result.error, float("nan")
     if status == "ok":
         try:
-            distortion = shape_distortion(
-                demo.final_nodes[:, :2],
-                _to_root_frame(result.final_nodes[:, :2], root_pose),
-                replace(config.registration, rotation_starts=1),
-            )
+            final = _to_root_frame(result.final_nodes, state.root_pose)
+            distortion = task.distortion(demo.final_nodes, final, config.registration)
         except Exception as failure:  # noqa: BLE001 - the measurements so far are kept
             status, error = "error", f"shape distortion: {_message(failure)}"
-    row = make_row(
-        base,
-        method,
-        registration_s=plan.registration_s,
+    row = TrialRow(
+        **base,
+        method=method,
+        **planned,
         distortion=distortion,
-        max_gripper_distance_m=planned_distance,
-        overstretched=int(planned_distance > config.simulation.rope.length_m),
         max_executed_distance_m=result.max_executed_distance_m,
         severed=int(result.severed),
         severed_frame=result.severed_frame,
-        grasp_index=grasp_index,
         ik_max_error_m=result.ik_max_error_m,
         sim_steps=result.steps,
         status=status,
         error=error,
     )
-    return row, result
+    return TrialOutcome(row, observed, plan, result)
 
 
-def make_row(base: dict, method: str, **values) -> dict:
-    """A row of COLUMNS: the state columns `base`, the method, `values`; the rest empty."""
-    row = dict.fromkeys(COLUMNS, "")
-    row.update(base, method=method, **values)
-    return row
+def _with(outcome: TrialOutcome, **values) -> TrialOutcome:
+    row = TrialRow(**{**asdict(outcome.row), **values})
+    return TrialOutcome(row, outcome.observed, outcome.plan, outcome.execution)
 
 
 def state_columns(trial_id: int, config: BenchConfig, state: RopeState) -> dict:
@@ -201,10 +221,13 @@ def state_columns(trial_id: int, config: BenchConfig, state: RopeState) -> dict:
 
 
 def _to_root_frame(points: np.ndarray, root_pose) -> np.ndarray:
-    """Planar points in the frame of the root pose (origin at P0, x along theta0); the
-    training rope's root frame is the world frame, so final shapes compare directly."""
+    """Points (k, 3) with their planar part in the frame of the root pose (origin at P0, x
+    along theta0); the training rope's root frame is the world frame, so final shapes compare
+    directly."""
     origin, rotation = root_frame(root_pose)
-    return (points - origin) @ rotation
+    framed = np.array(points, dtype=float)
+    framed[:, :2] = (framed[:, :2] - origin) @ rotation
+    return framed
 
 
 def _message(error: Exception) -> str:
@@ -212,3 +235,46 @@ def _message(error: Exception) -> str:
     frame = traceback.extract_tb(error.__traceback__)[-1] if error.__traceback__ else None
     where = f" ({frame.filename.rsplit('/', 1)[-1]}:{frame.lineno})" if frame else ""
     return f"{type(error).__name__}: {error}{where}".replace("\n", " ")
+
+
+def replay(
+    trial_id: int,
+    method: str,
+    config: BenchConfig,
+    demo: Demonstration,
+    scene: Scene,
+    on_tick: Callable[[], None] | None = None,
+) -> TrialOutcome:
+    """Run one (state, method) trial again, as the sweep does; its outcome."""
+    return run_state(trial_id, config, demo, scene, methods=(method,), on_tick=on_tick)[0]
+
+
+_PROCESS = threading.local()  # per process (and thread): the scenes a TrialRunner built
+
+
+@dataclass(frozen=True)
+class TrialRunner:
+    """The sweep's picklable task: the rows of one state. Any `concurrent.futures.Executor`
+    runs it; in each process (thread, for a thread pool) it loads the config's plug-ins, limits
+    BLAS to one thread (threaded BLAS sums in a varying order, which would make rows differ in
+    their last digits) and builds its scene once."""
+
+    config: BenchConfig
+    demonstration: Demonstration
+
+    def __call__(self, trial_id: int) -> list[TrialRow]:
+        scene = self._scene()
+        outcomes = run_state(trial_id, self.config, self.demonstration, scene)
+        return [outcome.row for outcome in outcomes]
+
+    def _scene(self) -> Scene:
+        scenes = getattr(_PROCESS, "scenes", None)
+        if scenes is None:
+            from threadpoolctl import threadpool_limits
+
+            threadpool_limits(1)
+            scenes = _PROCESS.scenes = {}
+        if self.config.simulation not in scenes:
+            load_plugins(self.config.plugins)
+            scenes[self.config.simulation] = Scene(self.config.simulation)
+        return scenes[self.config.simulation]

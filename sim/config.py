@@ -40,8 +40,6 @@ class SimConfig:
         A waypoint whose IK solution misses it by more than this is unreachable.
     settle_s : float
         Simulated time for the rope to settle after grasping and after the last waypoint.
-    shaft_radius_m, shaft_height_m : float
-        The vertical shaft of the winding task (placed only when a task asks for it).
     max_speed_m_s : float
         A segment faster than this means the simulation has blown up.
     """
@@ -58,8 +56,6 @@ class SimConfig:
     max_tcp_speed_m_s: float = 0.30
     ik_tolerance_m: float = 1e-3
     settle_s: float = 0.10
-    shaft_radius_m: float = 0.02
-    shaft_height_m: float = 0.10
     max_speed_m_s: float = 20.0
 
     def __post_init__(self):
@@ -72,8 +68,6 @@ class SimConfig:
                 "tensile_limit_n",
                 "max_tcp_speed_m_s",
                 "ik_tolerance_m",
-                "shaft_radius_m",
-                "shaft_height_m",
                 "max_speed_m_s",
             ),
             non_negative=("sever_tolerance_m", "settle_s"),

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 from tsmrpm_bench.sim.arm import Arm
+from tsmrpm_bench.sim.fixtures import Cylinder
 from tsmrpm_bench.sim.scene import Scene
 
 # Extra ticks allowed at a waypoint for the arm to catch up before it counts as unreachable.
@@ -113,7 +114,7 @@ class _Run:
             final_nodes=self.scene.rope.nodes(),
             gripper_distances=distances,
             max_executed_distance_m=max_distance,
-            overstretched=max_distance > self.scene.config.rope.length_m,
+            overstretched=self.scene.config.rope.is_overstretched(max_distance),
             severed=self.severed_frame >= 0,
             severed_frame=self.severed_frame,
             severed_time_s=self.severed_time,
@@ -230,7 +231,7 @@ def execute(
     grasp_index: int,
     waypoints: np.ndarray,
     yaws: np.ndarray | None = None,
-    shaft_xy: tuple[float, float] | None = None,
+    fixtures: tuple[Cylinder, ...] = (),
     on_tick: Callable[[], None] | None = None,
 ) -> Execution:
     """Run one plan from a fresh build of `scene`.
@@ -248,13 +249,13 @@ def execute(
     yaws : (T,) array, optional
         The free gripper's yaw about the vertical at each waypoint (default: that of the
         rope's segment at the grasp node, held).
-    shaft_xy : (x, y), optional
-        Where to stand the shaft.
+    fixtures : tuple of Cylinder, optional
+        Static fixtures the task stands in the scene (e.g. the winding task's shaft).
     on_tick : callable, optional
         Called after every physics step (e.g. to render frames of a replay).
     """
     waypoints = _checked_waypoints(waypoints, yaws, grasp_index, scene.config.rope.segments)
-    scene.build(nodes, root_pose, shaft_xy)
+    scene.build(nodes, root_pose, fixtures)
     run = _Run(scene, on_tick)
     for _ in range(run.settle_ticks):  # the rope comes to rest on the table before the grasp
         scene.step()

@@ -95,6 +95,10 @@ class RopeConfig:
         """Total rope length."""
         return self.segments * self.segment_length_m
 
+    def is_overstretched(self, gripper_distance_m: float) -> bool:
+        """The paper's criterion (Section V): grippers farther apart than the rope is long."""
+        return bool(gripper_distance_m > self.length_m)
+
 
 class Rope:
     """A rope body in one PyBullet client; build it with :meth:`Rope.create`."""

@@ -1,4 +1,4 @@
-"""The dual-arm rope scene: one PyBullet client owning a table, two arms, the rope and a shaft.
+"""The dual-arm rope scene: one PyBullet client owning a table, two arms, the rope and fixtures.
 
 Every trial rebuilds the world (`resetSimulation`, then the same loads in the same order):
 it costs about 20 ms against seconds of simulated motion, leaves no constraint, motor target
@@ -13,6 +13,7 @@ import pybullet as p
 from tsmrpm_bench.assets import table_urdf
 from tsmrpm_bench.sim.arm import Arm
 from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.fixtures import Cylinder
 from tsmrpm_bench.sim.rope import Rope
 
 
@@ -35,7 +36,7 @@ class Scene:
         self.rope: Rope | None = None
         self.root_arm: Arm | None = None
         self.free_arm: Arm | None = None
-        self.shaft: int | None = None
+        self.fixtures: list[int] = []
 
     def __enter__(self) -> Scene:
         return self
@@ -52,10 +53,10 @@ class Scene:
         self,
         nodes: np.ndarray,
         root_pose: tuple[float, float, float],
-        shaft_xy: tuple[float, float] | None = None,
+        fixtures: tuple[Cylinder, ...] = (),
     ) -> None:
         """Rebuild the world for one trial: the rope on `nodes` (root first, on the table),
-        the arms on the fixture placed at `root_pose` (x, y, theta0), a shaft if asked."""
+        the arms on the fixture placed at `root_pose` (x, y, theta0), and `fixtures`."""
         client, config = self.client, self.config
         p.resetSimulation(physicsClientId=client)
         p.setPhysicsEngineParameter(
@@ -73,32 +74,9 @@ class Scene:
             bx, by = origin + rotation @ [x, y]
             arms.append(Arm(client, (bx, by, root_pose[2] + yaw)))
         self.root_arm, self.free_arm = arms
-        self.shaft = None if shaft_xy is None else self._add_shaft(shaft_xy)
+        self.fixtures = [fixture.add(client) for fixture in fixtures]
         self.rope = Rope.create(client, config.rope)
         self.rope.place(nodes)
-
-    def _add_shaft(self, xy: tuple[float, float]) -> int:
-        config, client = self.config, self.client
-        shape = p.createCollisionShape(
-            p.GEOM_CYLINDER,
-            radius=config.shaft_radius_m,
-            height=config.shaft_height_m,
-            physicsClientId=client,
-        )
-        visual = p.createVisualShape(
-            p.GEOM_CYLINDER,
-            radius=config.shaft_radius_m,
-            length=config.shaft_height_m,
-            rgbaColor=[0.1, 0.3, 0.9, 1.0],
-            physicsClientId=client,
-        )
-        return p.createMultiBody(
-            0.0,
-            shape,
-            visual,
-            basePosition=[xy[0], xy[1], config.shaft_height_m / 2],
-            physicsClientId=client,
-        )
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.client)

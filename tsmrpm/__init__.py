@@ -4,6 +4,8 @@ Tang, Liu, Chen and Tomizuka, "Robotic Manipulation of Deformable Objects by Tan
 Mapping and Non-Rigid Registration", IROS 2016. numpy and scipy only.
 """
 
+__version__ = "0.2.0"
+
 from tsmrpm.rotations import orthogonalize
 from tsmrpm.rpm import Registration, RPMConfig, tps_rpm
 from tsmrpm.shape import StretchCheck, shape_distortion, shape_rms_distance, stretch_check
@@ -12,6 +14,7 @@ from tsmrpm.transfer import TPSTransfer, tps_transfer
 from tsmrpm.tsm import TSMTransfer, tsm_transfer, unit_tangents
 
 __all__ = [
+    "__version__",
     "TPS",
     "RPMConfig",
     "Registration",

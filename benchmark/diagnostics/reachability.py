@@ -43,7 +43,7 @@ def measure(
         arm = scene.free_arm
         for trial_id in range(0, len(grid), every):
             state = grid.state(trial_id)
-            pose = (state.p0_x_m, state.p0_y_m, np.radians(state.theta0_deg))
+            pose = state.root_pose
             origin, rotation = root_frame(pose)
             for index, waypoint in enumerate(plan_waypoints(state, method, demo)):
                 local = rotation.T @ (waypoint - origin)  # the fixture frame of this trial

@@ -2,6 +2,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 from tsmrpm_bench.grid import RopeState
+from tsmrpm_bench.sim.fixtures import Cylinder
 from tsmrpm_bench.sim.render import save_snapshot, snapshot
 from tsmrpm_bench.sim.scene import Scene
 
@@ -10,7 +11,7 @@ from tsmrpm_bench.sim.scene import Scene
 def test_snapshots_show_the_red_rope_and_save_as_png(view, tmp_path):
     state = RopeState(0.0, 0.0, 0.0, 0.2, 90.0)
     with Scene() as scene:
-        scene.build(state.nodes(), (0.0, 0.0, 0.0), shaft_xy=(0.3, 0.2))
+        scene.build(state.nodes(), (0.0, 0.0, 0.0), fixtures=(Cylinder(0.3, 0.2, 0.02, 0.10),))
         image = snapshot(scene.client, (0.1, 0.1, 0.0), view, width=160, height=120)
 
     assert image.shape == (120, 160, 3) and image.dtype == np.uint8

@@ -3,6 +3,7 @@ import pybullet as p
 import pytest
 from tsmrpm_bench.grid import RopeState
 from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.fixtures import Cylinder
 from tsmrpm_bench.sim.scene import Scene
 
 
@@ -10,7 +11,9 @@ def test_the_whole_scene_loads_and_steps_for_1_s_without_nan_or_warnings(capfd):
     state = RopeState(0.1, 0.0, 15.0, 0.18, 105.0)
     with Scene() as scene:
         capfd.readouterr()
-        scene.build(state.nodes(), (0.1, 0.0, np.radians(15.0)), shaft_xy=(0.3, 0.25))
+        scene.build(
+            state.nodes(), (0.1, 0.0, np.radians(15.0)), fixtures=(Cylinder(0.3, 0.25, 0.02, 0.10),)
+        )
         for _ in range(int(1.0 / scene.config.time_step_s)):
             scene.step()
         bodies = [

@@ -1,0 +1,159 @@
+"""Comparing two runs: are their rows the same apart from timing, and how do Table I's
+figures move?
+
+Rows are matched on (trial_id, method). Every column but the timing ones
+(`trial.TIMING_COLUMNS`) is compared as the CSV holds it, so "identical" means identical to
+the last digit. The figures are paired over the trials both runs have: per method the mean
+difference (B - A) of registration time, distortion (trials ok in both), overstretch and
+severing, with a 95% interval (normal approximation, 1.96 standard errors).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from tsmrpm_bench.trial import COLUMNS, TIMING_COLUMNS
+
+FIGURES = (
+    ("registration_s", "registration (ms)", 1e3),
+    ("distortion", "distortion (1e-5)", 1e5),
+    ("overstretched", "overstretched (%)", 1e2),
+    ("severed", "severed (%)", 1e2),
+)
+
+
+class CompareError(ValueError):
+    """A run folder that cannot be compared."""
+
+
+@dataclass(frozen=True)
+class Difference:
+    """Mean paired difference (B - A) of a figure with its 95% half-width, over n trials."""
+
+    mean: float
+    half_width: float
+    n: int
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """The outcome of :func:`compare_runs`.
+
+    Attributes
+    ----------
+    only_a, only_b : list of (trial_id, method)
+        Rows one run has and the other lacks.
+    differing : list of (trial_id, method, column, value_a, value_b)
+        Cells that differ, timing columns excepted.
+    figures : {method: {label: Difference}}
+    """
+
+    only_a: list[tuple[int, str]]
+    only_b: list[tuple[int, str]]
+    differing: list[tuple[int, str, str, str, str]]
+    figures: dict[str, dict[str, Difference]] = field(default_factory=dict)
+
+    @property
+    def identical(self) -> bool:
+        return not (self.only_a or self.only_b or self.differing)
+
+
+def compare_runs(run_a: Path, run_b: Path) -> Comparison:
+    """Compare the trials.csv of two run folders (or two trials.csv files)."""
+    rows_a, rows_b = _rows(Path(run_a)), _rows(Path(run_b))
+    common = sorted(rows_a.keys() & rows_b.keys())
+    compared = [c for c in COLUMNS if c not in TIMING_COLUMNS]
+    differing = [
+        (trial_id, method, column, rows_a[key].get(column, ""), rows_b[key].get(column, ""))
+        for key in common
+        for trial_id, method in [key]
+        for column in compared
+        if rows_a[key].get(column, "") != rows_b[key].get(column, "")
+    ]
+    figures: dict[str, dict[str, Difference]] = {}
+    for method in sorted({method for _, method in common}):
+        keys = [key for key in common if key[1] == method]
+        figures[method] = {}
+        for column, label, scale in FIGURES:
+            pairs = [(rows_a[k], rows_b[k]) for k in keys]
+            if column == "distortion":
+                pairs = [(a, b) for a, b in pairs if a["status"] == b["status"] == "ok"]
+            deltas = [
+                scale * (float(b[column]) - float(a[column]))
+                for a, b in pairs
+                if _number(a.get(column)) and _number(b.get(column))
+            ]
+            figures[method][label] = _paired(deltas)
+    return Comparison(
+        only_a=sorted(rows_a.keys() - rows_b.keys()),
+        only_b=sorted(rows_b.keys() - rows_a.keys()),
+        differing=differing,
+        figures=figures,
+    )
+
+
+def summary(comparison: Comparison, run_a: Path, run_b: Path, listed: int = 20) -> str:
+    """The comparison as text: identity first, then the differing cells, then the figures."""
+    lines = [f"A = {run_a}", f"B = {run_b}"]
+    if comparison.identical:
+        lines.append(f"rows identical apart from the timing columns ({', '.join(TIMING_COLUMNS)})")
+    else:
+        lines.append("rows differ:")
+        for name, keys in (("only in A", comparison.only_a), ("only in B", comparison.only_b)):
+            if keys:
+                lines.append(f"  {len(keys)} rows {name}: {_keys(keys, listed)}")
+        if comparison.differing:
+            by_column: dict[str, set[int]] = {}
+            for trial_id, _, column, _, _ in comparison.differing:
+                by_column.setdefault(column, set()).add(trial_id)
+            for column, trials in sorted(by_column.items()):
+                shown = ", ".join(str(t) for t in sorted(trials)[:listed])
+                more = f" and {len(trials) - listed} more" if len(trials) > listed else ""
+                lines.append(f"  {column}: differs in {len(trials)} states ({shown}{more})")
+            for trial_id, method, column, a, b in comparison.differing[:listed]:
+                lines.append(f"    trial {trial_id} {method} {column}: {a!r} -> {b!r}")
+    lines.append("Table I figures, B - A (mean over paired trials, 95% interval):")
+    for method, figures in comparison.figures.items():
+        cells = [
+            f"{label} {d.mean:+.4g} ± {d.half_width:.2g} (n={d.n})" for label, d in figures.items()
+        ]
+        lines.append(f"  {method}: " + "; ".join(cells))
+    return "\n".join(lines)
+
+
+def _rows(path: Path) -> dict[tuple[int, str], dict[str, str]]:
+    file = path / "trials.csv" if path.is_dir() else path
+    if not file.is_file():
+        raise CompareError(f"{file} does not exist: expected a run folder holding trials.csv")
+    with file.open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        missing = {"trial_id", "method", "status"} - set(reader.fieldnames or ())
+        if missing:
+            raise CompareError(f"{file} is not a trials CSV: it lacks {', '.join(missing)}")
+        return {(int(row["trial_id"]), row["method"]): row for row in reader}
+
+
+def _number(text: str | None) -> bool:
+    try:
+        return text not in (None, "") and math.isfinite(float(text))
+    except ValueError:
+        return False
+
+
+def _paired(deltas: list[float]) -> Difference:
+    n = len(deltas)
+    if n == 0:
+        return Difference(float("nan"), float("nan"), 0)
+    mean = sum(deltas) / n
+    if n == 1:
+        return Difference(mean, float("nan"), 1)
+    variance = sum((d - mean) ** 2 for d in deltas) / (n - 1)
+    return Difference(mean, 1.96 * math.sqrt(variance / n), n)
+
+
+def _keys(keys: list[tuple[int, str]], listed: int) -> str:
+    shown = ", ".join(f"{t}/{m}" for t, m in keys[:listed])
+    return shown + (f" and {len(keys) - listed} more" if len(keys) > listed else "")

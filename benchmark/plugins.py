@@ -1,0 +1,112 @@
+"""Registries of the benchmark's methods and tasks, and the plug-ins that add to them.
+
+Built-ins and plug-ins are found the same way, by name. A plug-in is a module that registers
+its objects when imported (``register_method(MyMethod())``); it is found through
+
+- the entry point groups ``tsmrpm_bench.methods`` and ``tsmrpm_bench.tasks`` of an installed
+  distribution (an entry point naming a module, or a method or task object to register), or
+- a config's ``[run] plugins``: module names (``my_lab.methods``) or paths of Python files
+  (relative to the config file), imported before the config's names are checked.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import sys
+from collections.abc import Iterable
+from importlib import metadata
+from pathlib import Path
+from typing import Generic, TypeVar
+
+ENTRY_POINT_GROUPS = {"method": "tsmrpm_bench.methods", "task": "tsmrpm_bench.tasks"}
+
+Item = TypeVar("Item")
+
+
+class PluginError(ValueError):
+    """A plug-in that cannot be loaded, or a name that no built-in or plug-in registers."""
+
+
+class Registry(Generic[Item]):
+    """Objects with a `name`, registered once each; lookups load the entry points first."""
+
+    def __init__(self, kind: str):
+        self.kind = kind
+        self.items: dict[str, Item] = {}
+        self._entry_points_loaded = False
+
+    def register(self, item: Item, replace: bool = False) -> Item:
+        """Add `item` under `item.name`; a second object of the same name is an error unless
+        `replace` (re-importing the same plug-in registers an equal object: that is fine)."""
+        name = getattr(item, "name", None)
+        if not isinstance(name, str) or not name:
+            raise PluginError(f"A {self.kind} needs a non-empty string `name`, got {name!r}.")
+        known = self.items.get(name)
+        if known is not None and not replace and known != item:
+            raise PluginError(f"A {self.kind} named {name!r} is already registered.")
+        self.items[name] = item
+        return item
+
+    def get(self, name: str) -> Item:
+        """The object registered as `name`; PluginError listing the names if there is none."""
+        self._load_entry_points()
+        if name not in self.items:
+            raise PluginError(
+                f"Unknown {self.kind} {name!r}; known: {', '.join(self.names())} (a plug-in "
+                "adds more: see [run] plugins)."
+            )
+        return self.items[name]
+
+    def names(self) -> list[str]:
+        self._load_entry_points()
+        return sorted(self.items)
+
+    def _load_entry_points(self) -> None:
+        if self._entry_points_loaded:
+            return
+        self._entry_points_loaded = True
+        for entry_point in metadata.entry_points(group=ENTRY_POINT_GROUPS[self.kind]):
+            try:
+                loaded = entry_point.load()
+            except Exception as error:  # noqa: BLE001 - named, not swallowed
+                raise PluginError(
+                    f"Entry point {entry_point.name!r} of group {entry_point.group} "
+                    f"({entry_point.value}) failed to load: {error}"
+                ) from error
+            if hasattr(loaded, "name") and not isinstance(loaded, type(sys)):
+                self.register(loaded)
+
+
+def load_plugins(plugins: Iterable[str], base: Path | None = None) -> None:
+    """Import each plug-in: a module name, or a path of a Python file (relative to `base`).
+    Importing one twice does nothing; a failing one raises PluginError naming it."""
+    for plugin in plugins:
+        try:
+            if plugin.endswith(".py"):
+                _import_file((base or Path.cwd()) / plugin)
+            else:
+                importlib.import_module(plugin)
+        except PluginError:
+            raise
+        except Exception as error:  # noqa: BLE001 - named, not swallowed
+            raise PluginError(f"Plug-in {plugin!r} failed to load: {error}") from error
+
+
+def _import_file(path: Path) -> None:
+    path = path.resolve()
+    if not path.is_file():
+        raise PluginError(f"Plug-in file {path} does not exist.")
+    digest = hashlib.sha1(str(path).encode()).hexdigest()[:10]
+    name = f"tsmrpm_bench_plugin_{path.stem}_{digest}"
+    if name in sys.modules:
+        return
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]
+        raise
