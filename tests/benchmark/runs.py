@@ -1,8 +1,12 @@
 """Running `tsmrpm-bench run` as a user does: a subprocess from the repository's root."""
 
+import os
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+
+from tsmrpm_bench.trial import TrialRunner
 
 REPO = Path(__file__).resolve().parents[2]
 SMOKE = REPO / "configs" / "smoke.toml"
@@ -21,13 +25,12 @@ def bench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
 CRASHING_TRIAL = 1500
 
 
-def run_or_die(trial_id: int) -> list[dict]:
-    """The sweep's worker task, except that the worker process dies on CRASHING_TRIAL as it
+@dataclass(frozen=True)
+class CrashingRunner(TrialRunner):
+    """The sweep's trial runner, except that the worker process dies on CRASHING_TRIAL as it
     would on a segfault in the physics."""
-    import os
 
-    from tsmrpm_bench.sweep import _run_in_worker
-
-    if trial_id == CRASHING_TRIAL:
-        os._exit(139)
-    return _run_in_worker(trial_id)
+    def __call__(self, trial_id: int) -> list:
+        if trial_id == CRASHING_TRIAL:
+            os._exit(139)
+        return super().__call__(trial_id)

@@ -2,8 +2,9 @@
 
 import numpy as np
 import pytest
-from tsmrpm_bench.demonstration import STRAIGHTEN_REACH, TASKS, load_or_record, shaft_position
+from tsmrpm_bench.demonstration import load_or_record
 from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.tasks import STRAIGHTEN_REACH, TASKS
 
 CONFIG = SimConfig()
 
@@ -11,7 +12,7 @@ CONFIG = SimConfig()
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
     folder = tmp_path_factory.mktemp("demos")
-    return folder, {task: load_or_record(folder, task, 10, CONFIG) for task in TASKS}
+    return folder, {task: load_or_record(folder, task, 10, CONFIG) for task in TASKS.names()}
 
 
 def test_straightening_ends_straight_along_the_heading_without_overstretching(demos):
@@ -29,10 +30,11 @@ def test_straightening_ends_straight_along_the_heading_without_overstretching(de
 def test_winding_wraps_the_rope_a_quarter_turn_around_the_shaft(demos):
     demo = demos[1]["wind"]
     final = demo.final_nodes[:, :2]
-    shaft = shaft_position("wind", TASKS["wind"].training_state.nodes(), CONFIG)
+    wind = TASKS.get("wind")
+    shaft = wind.shaft_position(wind.training_state.nodes(), CONFIG)
 
     clearance = np.linalg.norm(final - shaft, axis=1).min()
-    assert clearance >= CONFIG.shaft_radius_m + CONFIG.rope.radius_m - 2e-3
+    assert clearance >= wind.shaft_radius_m + CONFIG.rope.radius_m - 2e-3
     last = final[-1] - final[-3]
     assert np.degrees(np.arctan2(last[1], last[0])) == pytest.approx(90.0, abs=15.0)
     first = final[5] - final[0]

@@ -23,7 +23,7 @@ from tsmrpm_bench.config import load_config
 from tsmrpm_bench.sweep import process_pool, run_sweep
 from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS, TIMING_COLUMNS
 
-from tests.benchmark.runs import CRASHING_TRIAL, REPO, SMOKE, bench, bench_command, run_or_die
+from tests.benchmark.runs import CRASHING_TRIAL, REPO, SMOKE, CrashingRunner, bench, bench_command
 
 SMOKE_STATES = 24
 METHODS = ("tps-rpm", "tsm-rpm")
@@ -278,10 +278,12 @@ def test_resuming_with_another_config_is_refused(smoke_run, tmp_path, capsys):
     assert (out / "rows.csv").read_bytes() == rows_before
 
 
-def test_trials_that_raise_become_error_rows(smoke_run, tmp_path, capsys):
+def test_trials_that_raise_become_error_rows_and_a_root_grasp_is_not_executed(
+    smoke_run, tmp_path, capsys
+):
     # Dropping 99% of the observed points leaves trial 11 with the root alone: TSM-RPM needs
     # at least 2 test points and raises ValueError while planning; TPS-RPM still plans, onto
-    # the root, and the execution refuses to grasp the held root.
+    # the root, which the other arm holds: that plan is not sent to the robot.
     config = tmp_path / "sparse.toml"
     config.write_text("[run]\ntrials = [11]\n\n[observation]\ndrop_fraction = 0.99\n")
     out = tmp_path / "out"
@@ -292,28 +294,33 @@ def test_trials_that_raise_become_error_rows(smoke_run, tmp_path, capsys):
     code = main(["run", "--config", str(config), "--out", str(out), "--workers", "1"])
 
     assert code == 0
-    assert "2 rows (error 2)" in capsys.readouterr().out
+    assert "2 rows (error 1, unplannable 1)" in capsys.readouterr().out
     header, rows = read_csv(out / "trials.csv")
     assert header == list(COLUMNS)
     assert [key(row) for row in rows] == [(11, m) for m in METHODS]
     state = load_config(SMOKE).grid.state(11)
-    messages = {row["method"]: row["error"] for row in rows}
-    assert "at least 2 points" in messages["tsm-rpm"]
-    assert "grasp_index" in messages["tps-rpm"]
+    by_method = {row["method"]: row for row in rows}
+    planning_error, root_grasp = by_method["tsm-rpm"], by_method["tps-rpm"]
+    assert planning_error["status"] == "error"
+    assert planning_error["error"].startswith("ValueError: ")
+    assert "at least 2 points" in planning_error["error"]
+    assert planning_error["distortion"] == planning_error["grasp_index"] == ""
+    assert root_grasp["status"] == "unplannable" and "grasps the root" in root_grasp["error"]
+    assert root_grasp["grasp_index"] == "0" and root_grasp["sim_steps"] == ""
+    assert root_grasp["overstretched"] in ("0", "1") and root_grasp["distortion"] == ""
     for row in rows:
-        assert row["status"] == "error"
-        assert row["error"].startswith("ValueError: ")
         assert [float(row[c]) for c in STATE_COLUMNS] == [getattr(state, c) for c in STATE_COLUMNS]
-        assert row["distortion"] == row["overstretched"] == row["grasp_index"] == ""
         assert float(row["wall_s"]) >= 0
     info = json.loads((out / "run.json").read_text())
-    assert info["statuses"] == {"error": 2}
+    assert info["statuses"] == {"error": 1, "unplannable": 1}
 
 
-def _dying_worker_pool(workers, config, demo):
-    """The sweep's process pool, running `run_or_die` in place of the worker task."""
-    pool = process_pool(workers, config, demo)
-    pool.submit = lambda task, *args: ProcessPoolExecutor.submit(pool, run_or_die, *args)
+def _dying_worker_pool(workers):
+    """The sweep's process pool, whose workers die on CRASHING_TRIAL."""
+    pool = process_pool(workers)
+    pool.submit = lambda runner, *args: ProcessPoolExecutor.submit(
+        pool, CrashingRunner(runner.config, runner.demonstration), *args
+    )
     return pool
 
 
