@@ -4,7 +4,8 @@ Built-ins and plug-ins are found the same way, by name. A plug-in is a module th
 its objects when imported (``register_method(MyMethod())``); it is found through
 
 - the entry point groups ``tsmrpm_bench.methods`` and ``tsmrpm_bench.tasks`` of an installed
-  distribution (an entry point naming a module, or a method or task object to register), or
+  distribution (an entry point naming a module, which registers on import, or a method or
+  task object to register), or
 - a config's ``[run] plugins``: module names (``my_lab.methods``) or paths of Python files
   (relative to the config file), imported before the config's names are checked.
 """
@@ -15,6 +16,7 @@ import hashlib
 import importlib
 import importlib.util
 import sys
+import types
 from collections.abc import Iterable
 from importlib import metadata
 from pathlib import Path
@@ -38,13 +40,14 @@ class Registry(Generic[Item]):
         self._entry_points_loaded = False
 
     def register(self, item: Item, replace: bool = False) -> Item:
-        """Add `item` under `item.name`; a second object of the same name is an error unless
-        `replace` (re-importing the same plug-in registers an equal object: that is fine)."""
+        """Add `item` under `item.name`; another object of the same name is an error unless
+        `replace`. The same plug-in imported twice (by module name and by file, say) registers
+        objects alike in class name and fields: that is no conflict."""
         name = getattr(item, "name", None)
         if not isinstance(name, str) or not name:
             raise PluginError(f"A {self.kind} needs a non-empty string `name`, got {name!r}.")
         known = self.items.get(name)
-        if known is not None and not replace and known != item:
+        if known is not None and not replace and repr(known) != repr(item):
             raise PluginError(f"A {self.kind} named {name!r} is already registered.")
         self.items[name] = item
         return item
@@ -75,7 +78,7 @@ class Registry(Generic[Item]):
                     f"Entry point {entry_point.name!r} of group {entry_point.group} "
                     f"({entry_point.value}) failed to load: {error}"
                 ) from error
-            if hasattr(loaded, "name") and not isinstance(loaded, type(sys)):
+            if not isinstance(loaded, types.ModuleType):  # a module registers on import
                 self.register(loaded)
 
 

@@ -1,0 +1,147 @@
+"""Methods and tasks as plug-ins: every built-in together, one from a module outside the
+package through the sweep and the report, a task of the same kind, any executor."""
+
+import shutil
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+from tsmrpm_bench.cli import main
+from tsmrpm_bench.config import ConfigError, load_config, parse_config
+from tsmrpm_bench.demonstration import load_or_record
+from tsmrpm_bench.methods import METHODS
+from tsmrpm_bench.plugins import PluginError, Registry
+from tsmrpm_bench.sim.scene import Scene
+from tsmrpm_bench.sweep import run_sweep
+from tsmrpm_bench.tasks import TASKS
+from tsmrpm_bench.trial import run_state
+
+from tests.benchmark.runs import SMOKE
+from tests.benchmark.test_sweep import by_key, read_csv
+
+PLUGINS = Path(__file__).parent / "plugins"
+BUILT_IN = ["tps-rpm", "tsm-rpm", "tps-rpm-anchored", "tsm-rpm-anchored", "tsm-rpm-tangent"]
+
+
+def _run_folder(smoke_run, tmp_path) -> Path:
+    out = tmp_path / "out"
+    shutil.copytree(smoke_run[0] / "demos", out / "demos")  # the same demonstration settings
+    return out
+
+
+def test_every_built_in_method_in_one_config_gives_ok_rows(smoke_run, tmp_path):
+    config = tmp_path / "all.toml"
+    config.write_text(f"[run]\ntrials = [11, 2121, 5555]\nmethods = {BUILT_IN}\n".replace("'", '"'))
+    out = _run_folder(smoke_run, tmp_path)
+
+    code = main(["run", "--config", str(config), "--out", str(out), "--workers", "2"])
+
+    assert code == 0
+    rows = read_csv(out / "trials.csv")[1]
+    assert sorted({row["method"] for row in rows}) == sorted(BUILT_IN)
+    assert [(row["method"], row["status"]) for row in rows if row["status"] != "ok"] == []
+    assert len(rows) == 3 * len(BUILT_IN)
+
+
+def test_methods_share_a_registration_only_when_they_declare_the_same_one():
+    from tsmrpm import RPMConfig
+
+    requests = {name: METHODS.get(name).registration(RPMConfig()) for name in BUILT_IN}
+
+    assert requests["tps-rpm"] == requests["tsm-rpm"]
+    assert requests["tps-rpm-anchored"] == requests["tsm-rpm-anchored"]
+    assert requests["tps-rpm"] != requests["tps-rpm-anchored"]
+    assert requests["tsm-rpm-tangent"] is None  # it registers the tangent graphs itself
+
+
+def test_a_method_from_a_plugin_file_runs_through_the_sweep_and_the_report(smoke_run, tmp_path):
+    config = tmp_path / "plugin.toml"
+    plugin = PLUGINS / "clamped_tps.py"
+    config.write_text(
+        f'[run]\ntrials = [11, 2121]\nmethods = ["tps-rpm", "tps-rpm-clamped"]\n'
+        f'plugins = ["{plugin}"]\n'
+    )
+    out = _run_folder(smoke_run, tmp_path)
+
+    assert main(["run", "--config", str(config), "--out", str(out), "--workers", "2"]) == 0
+    assert main(["report", str(out)]) == 0
+
+    rows = read_csv(out / "trials.csv")[1]
+    clamped = [row for row in rows if row["method"] == "tps-rpm-clamped"]
+    assert [row["status"] for row in clamped] == ["ok", "ok"]
+    # The clamp keeps the waypoints within 99% of the rope's length of the root.
+    assert all(float(row["max_gripper_distance_m"]) <= 0.99 * 0.40 + 1e-9 for row in clamped)
+    smoke = {k: v for k, v in by_key(read_csv(smoke_run[0] / "trials.csv")[1]).items()}
+    for row in rows:
+        if row["method"] == "tps-rpm":  # unchanged beside the plug-in
+            assert (
+                by_key([row])[(int(row["trial_id"]), "tps-rpm")]
+                == smoke[(int(row["trial_id"]), "tps-rpm")]
+            )
+    table = (out / "table1.md").read_text()
+    assert "tps-rpm-clamped" in table
+    assert (out / "figures" / "final_tps-rpm-clamped.png").exists()
+
+
+def test_a_plugin_module_by_name_and_an_unknown_one(monkeypatch):
+    monkeypatch.syspath_prepend(str(PLUGINS))
+    config = parse_config({"run": {"plugins": ["clamped_tps"], "methods": ["tps-rpm-clamped"]}})
+    assert config.methods == ("tps-rpm-clamped",)
+
+    with pytest.raises(ConfigError, match="run.plugins: Plug-in 'no_such_module' failed"):
+        parse_config({"run": {"plugins": ["no_such_module"]}})
+    with pytest.raises(ConfigError, match="run.methods must be one of .*got 'cpd'"):
+        parse_config({"run": {"methods": ["cpd"]}})
+
+
+def test_an_entry_point_registers_a_plugin(tmp_path, monkeypatch):
+    # A distribution's metadata as pip installs it, naming the plug-in's method object.
+    info = tmp_path / "lab_methods-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: lab-methods\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text(
+        "[tsmrpm_bench.methods]\nclamped = clamped_tps:CLAMPED\n"
+    )
+    monkeypatch.syspath_prepend(str(PLUGINS))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    registry = Registry("method")
+
+    assert registry.names() == ["tps-rpm-clamped"]
+    assert registry.get("tps-rpm-clamped").reach == 0.99
+    with pytest.raises(PluginError, match="Unknown method 'cpd'; known: tps-rpm-clamped"):
+        registry.get("cpd")
+
+
+def test_a_task_from_a_plugin_runs_one_trial(tmp_path):
+    plugin = PLUGINS / "post_task.py"
+    config = tmp_path / "post.toml"
+    config.write_text(
+        f'[run]\ntask = "straighten-beside-post"\nmethods = ["tsm-rpm"]\nplugins = ["{plugin}"]\n'
+    )
+    bench = load_config(config)
+    task = TASKS.get("straighten-beside-post")
+    demo = load_or_record(tmp_path / "demos", bench.task, bench.demo_frames, bench.simulation)
+
+    with Scene(bench.simulation) as scene:
+        outcome = run_state(2121, bench, demo, scene)[0]
+        assert len(scene.fixtures) == 1  # the post stood in the trial's scene
+
+    assert outcome.row.task == "straighten-beside-post" and outcome.row.status == "ok"
+    final = outcome.execution.final_nodes
+    assert 0 <= outcome.row.distortion < 0.40
+    assert task.fixtures(demo.nodes[0, :, :2], bench.simulation)[0].radius_m == 0.015
+    assert final.shape == (21, 3)
+
+
+def test_the_sweep_runs_on_a_thread_pool_with_the_same_rows(smoke_run, tmp_path):
+    config = load_config(SMOKE)
+    out = _run_folder(smoke_run, tmp_path)
+    ids = [11, 4001]
+
+    run_sweep(config, out, ids, workers=2, executor_factory=ThreadPoolExecutor)
+
+    smoke = by_key(read_csv(smoke_run[0] / "trials.csv")[1])
+    rows = by_key(read_csv(out / "trials.csv")[1])
+    assert rows == {k: v for k, v in smoke.items() if k[0] in ids}
+    assert "pybullet" in sys.modules
