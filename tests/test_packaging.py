@@ -1,0 +1,124 @@
+"""The distribution as a user installs it: the library alone needs numpy and scipy, nothing
+generic lands at the top of site-packages, and the CLI works from any directory."""
+
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from email.parser import Parser
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("wheel")
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--quiet",
+            "-w",
+            str(folder),
+            str(REPO),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
+    (path,) = folder.glob("tsmrpm-*.whl")
+    return path
+
+
+def test_the_wheel_installs_only_the_project_s_own_top_level_names(wheel):
+    with zipfile.ZipFile(wheel) as archive:
+        names = archive.namelist()
+        metadata = next(n for n in names if n.endswith(".dist-info/METADATA"))
+        requires = Parser().parsestr(archive.read(metadata).decode()).get_all("Requires-Dist")
+    top = {name.split("/")[0] for name in names if not name.split("/")[0].endswith(".dist-info")}
+
+    assert top == {"tsmrpm", "tsmrpm_bench"}
+    assert "tsmrpm_bench/configs/paper.toml" in names
+    assert "tsmrpm_bench/assets/lrmate200id7l/lrmate200id7l.urdf" in names
+    plain = sorted(r.split(">")[0] for r in requires if "extra ==" not in r)
+    assert plain == ["numpy", "scipy"]
+    bench = [r for r in requires if 'extra == "bench"' in r]
+    assert any(r.startswith("pybullet") for r in bench)
+
+
+def test_the_library_alone_imports_and_registers_in_a_fresh_environment(wheel, tmp_path):
+    environment = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(environment)], check=True, timeout=300)
+    python = environment / "bin" / "python"
+    subprocess.run(
+        [str(python), "-m", "pip", "install", "--quiet", "--no-deps", "--no-index", str(wheel)],
+        check=True,
+        timeout=300,
+    )
+    # numpy and scipy from this environment, and nothing else of it (no pybullet, pandas, ...).
+    site = Path(sysconfig.get_paths()["purelib"])
+    target = Path(
+        subprocess.run(
+            [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+    )
+    for entry in site.iterdir():
+        if entry.name.split(".")[0].split("-")[0] in ("numpy", "scipy"):
+            (target / entry.name).symlink_to(entry)
+    check = (
+        "import importlib.util, sys\n"
+        "import numpy as np, tsmrpm\n"
+        "line = np.linspace(0, 1, 11)\n"
+        "rope = np.column_stack([line, 0.1 * line ** 2])\n"
+        "registration = tsmrpm.tps_rpm(rope, rope + [0.05, 0.02])\n"
+        "assert registration.correspondence.argmax(axis=1).tolist() == list(range(11))\n"
+        "for name in ('pybullet', 'pandas', 'matplotlib', 'sim', 'benchmark', 'assets'):\n"
+        "    assert importlib.util.find_spec(name) is None, name\n"
+        "print(tsmrpm.__version__)\n"
+    )
+    result = subprocess.run(
+        [str(python), "-I", "-c", check], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == __import__("tsmrpm").__version__
+
+
+def test_the_cli_runs_a_shipped_config_by_name_from_another_directory(tmp_path):
+    command = Path(sys.executable).parent / "tsmrpm-bench"
+
+    result = subprocess.run(
+        [str(command), "run", "--config", "paper", "--limit", "1", "--out", "out"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+    assert result.returncode == 0, result.stderr
+    assert "2 rows (ok 2)" in result.stdout
+    assert (tmp_path / "out" / "trials.csv").exists()
+    version = subprocess.run([str(command), "--version"], capture_output=True, text=True)
+    assert version.stdout.strip() == f"tsmrpm-bench {__import__('tsmrpm').__version__}"
+
+
+def test_the_version_citation_and_licence_agree():
+    import tomllib
+
+    import tsmrpm
+
+    citation = (REPO / "CITATION.cff").read_text()
+    assert f"\nversion: {tsmrpm.__version__}\n" in citation
+    assert "Tangent Space Mapping and Non-Rigid Registration" in citation
+    assert (REPO / "LICENSE").read_text().startswith("MIT License")
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    assert project["license"] == "MIT" and project["dynamic"] == ["version"]
