@@ -20,7 +20,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
-	$(BIN)/tsmrpm-bench run --config configs/paper.toml --out results/paper --resume
+	$(BIN)/tsmrpm-bench run --config paper --out results/paper --resume
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
