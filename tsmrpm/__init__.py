@@ -9,7 +9,7 @@ from tsmrpm.rpm import Registration, RPMConfig, tps_rpm
 from tsmrpm.shape import StretchCheck, shape_distortion, shape_rms_distance, stretch_check
 from tsmrpm.tps import TPS, fit_tps
 from tsmrpm.transfer import TPSTransfer, tps_transfer
-from tsmrpm.tsm import TSMTransfer, tsm_transfer, unit_tangents
+from tsmrpm.tsm import TSMTransfer, resample_curve, tsm_transfer, unit_tangents
 
 __all__ = [
     "TPS",
@@ -20,6 +20,7 @@ __all__ = [
     "TSMTransfer",
     "fit_tps",
     "orthogonalize",
+    "resample_curve",
     "shape_distortion",
     "shape_rms_distance",
     "stretch_check",

@@ -64,6 +64,8 @@ def tsm_transfer(
     frame: str = "root",
     fixed_pairs=None,
     registration: Registration | None = None,
+    rope_length: float | None = None,
+    rope_nodes: int | None = None,
 ) -> TSMTransfer:
     """Transfer a demonstration onto a test curve in tangent space (TSM-RPM).
 
@@ -99,14 +101,43 @@ def tsm_transfer(
     registration : Registration, optional
         "cartesian" only: an existing registration of ``train_frames[0]`` onto `test_points`
         (e.g. the one a TPS transfer of the same scene used) instead of computing one;
-        `config` and `fixed_pairs` are then unused.
+        `config` and `fixed_pairs` are then unused. With `rope_length`, it is used only where the
+        test curve is kept as observed; a resampled curve is registered anew.
+    rope_length : float, optional
+        The physical rope's length, known to the robot whatever its camera sees. Without it
+        (the paper's method) the plans keep the length of the observed polyline, which noise
+        lengthens. With it, the test curve is taken as a rope of `rope_nodes` nodes equally
+        spaced along its length: the observed polyline is resampled at equal arc lengths to
+        `rope_nodes` nodes and every segment is given the length
+        ``rope_length / (rope_nodes - 1)``. A test curve that already is such a rope (N' =
+        `rope_nodes` and every segment that long to 1e-12) is kept as it is, so exact
+        observations give bit for bit the result without `rope_length`.
+    rope_nodes : int, optional
+        With `rope_length` only: the rope's node count, >= 2 (>= 3 for "tangent"). Default N,
+        the training curve's: the demonstration was made on the same rope.
+
+    Returns
+    -------
+    TSMTransfer
+        Without `rope_length`, `grasp_index` indexes `test_points`. With it, it indexes the
+        rope's nodes: node j_G lies at arc length ``j_G * rope_length / (rope_nodes - 1)``
+        from the root, whether or not the camera saw it. `shapes[0]` is then the observed
+        curve as that rope, and `positions[0]` its node j_G.
+
+    Theorem 1 with a known length (the paper's Theorem 1 and Eq. 12): with `rope_length` L,
+    every shape integrates unit tangents over segments of L / (rope_nodes - 1), so every
+    planned shape has length L, and node j of every frame lies within its arc length
+    j L / (rope_nodes - 1) <= L of the root; in particular the grasp trajectory never takes
+    the grasped node farther from the root than the real rope reaches, however noisy or
+    sparse the observed cloud. The root is the observed `test_points[0]`: pass the root
+    gripper's position there when it is known better than the camera sees it.
 
     Segment weights come from node weights: training segment i (nodes i, i + 1) matches test
     segment j (nodes j, j + 1) by (M[i, j] + M[i+1, j+1]) / 2, normalised over the training
     segments for every test segment; a test segment with no weight at all takes the training
     segment at the same fraction of the arc length. The predicted shapes are integrated from
     the test root with the test curve's own segment lengths (Eq. 12), so every shape has the
-    test curve's length exactly (Theorem 1).
+    test curve's length exactly (Theorem 1), or the rope's with `rope_length`.
     """
     train_frames = as_array(train_frames, "train_frames", (None, None, None))
     frames, nodes, dim = train_frames.shape
@@ -116,6 +147,7 @@ def tsm_transfer(
             f"N >= n + 1, got {train_frames.shape}."
         )
     test_points = as_points(test_points, "test_points", dim=dim, min_points=2)
+    rope_nodes = _check_rope(rope_length, rope_nodes, nodes, variant)
     if isinstance(grasp_index, bool) or not isinstance(grasp_index, int | np.integer):
         raise ValueError(f"Expected `grasp_index` to be an integer, got {grasp_index!r}.")
     if not 0 <= grasp_index < nodes:
@@ -143,6 +175,12 @@ def tsm_transfer(
             )
     train_tangents = unit_tangents(train_frames, "train_frames")  # (T, N-1, n)
     test_tangents = unit_tangents(test_points, "test_points")  # (N'-1, n)
+    lengths = np.linalg.norm(np.diff(test_points, axis=0), axis=1)
+    if rope_length is not None and not _is_rope(lengths, rope_length, rope_nodes):
+        test_points = resample_curve(test_points, rope_nodes)
+        test_tangents = unit_tangents(test_points, "test_points")
+        lengths = np.full(rope_nodes - 1, rope_length / (rope_nodes - 1))
+        registration = None  # it registered the observed cloud, not this curve
     if variant == "cartesian":
         mapped, registration, test_grasp, alignment = _map_cartesian(
             train_frames,
@@ -166,7 +204,6 @@ def tsm_transfer(
         )
         alignment = np.eye(dim)
     mapped[0] = test_tangents  # the first frame is the observed test curve
-    lengths = np.linalg.norm(np.diff(test_points, axis=0), axis=1)
     # Eq. (12): integrate unit tangents times the test's own segment lengths from its root.
     steps = mapped * lengths[None, :, None]
     shapes = np.concatenate(
@@ -185,6 +222,54 @@ def tsm_transfer(
         rotations=frames_along(grasp_tangents),
         registration=registration,
         alignment=alignment,
+    )
+
+
+def resample_curve(points: np.ndarray, count: int) -> np.ndarray:
+    """`count` points at equal arc lengths along the polyline `points`, (N, n) -> (count, n).
+
+    The first and last points are kept; the others are interpolated linearly on the segments.
+    """
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    targets = np.linspace(0.0, arc[-1], count)
+    resampled = np.column_stack([np.interp(targets, arc, axis) for axis in points.T])
+    resampled[0], resampled[-1] = points[0], points[-1]
+    return resampled
+
+
+def _check_rope(rope_length, rope_nodes, train_nodes: int, variant: str) -> int | None:
+    """Check `rope_length` and `rope_nodes`; the node count to resample to, or None."""
+    if rope_length is None:
+        if rope_nodes is not None:
+            raise ValueError("Expected `rope_nodes` only with `rope_length`.")
+        return None
+    if (
+        isinstance(rope_length, bool)
+        or not isinstance(rope_length, int | float | np.integer | np.floating)
+        or not np.isfinite(rope_length)
+        or rope_length <= 0
+    ):
+        raise ValueError(f"Expected `rope_length` to be a finite number > 0, got {rope_length!r}.")
+    if rope_nodes is None:
+        return train_nodes
+    least = 3 if variant == "tangent" else 2
+    if (
+        isinstance(rope_nodes, bool)
+        or not isinstance(rope_nodes, int | np.integer)
+        or rope_nodes < least
+    ):
+        raise ValueError(
+            f"Expected `rope_nodes` to be an integer >= {least} for variant={variant!r}, "
+            f"got {rope_nodes!r}."
+        )
+    return int(rope_nodes)
+
+
+def _is_rope(lengths: np.ndarray, rope_length: float, rope_nodes: int) -> bool:
+    """Whether segment `lengths` already are `rope_nodes` - 1 equal parts of `rope_length`."""
+    segment = rope_length / (rope_nodes - 1)
+    return len(lengths) == rope_nodes - 1 and bool(
+        np.all(np.abs(lengths - segment) <= 1e-12 * segment)
     )
 
 
