@@ -29,11 +29,16 @@ class TSMTransfer:
     Attributes
     ----------
     grasp_index : int
-        j_G, the test node the moving gripper holds (Eq. 11).
+        j_G, the test node the moving gripper holds (Eq. 11): an index into `test_points`, or
+        with `rope_length` into the rope's nodes (see :func:`tsm_transfer`). Eq. (11) can pick
+        the root, 0, where the training grasp node found no match (e.g. points were dropped);
+        a caller whose arm cannot take that node must not send the plan.
     positions : (T, n) array
         The grasp trajectory p_{j_G}^t (Eq. 12); positions[0] is the observed test node j_G.
     shapes : (T, N', n) array
-        The predicted test curve at every frame; shapes[0] is the observed test curve.
+        The predicted test curve at every frame; shapes[0] is the observed test curve. With
+        `rope_length`, N' is `rope_nodes` and shapes[0] the observed curve resampled as the
+        rope.
     tangents : (T, N' - 1, n) array
         Unit tangents Psi^t of the test segments (Eq. 10 or 13).
     rotations : (T, n, n) array
@@ -102,7 +107,8 @@ def tsm_transfer(
         "cartesian" only: an existing registration of ``train_frames[0]`` onto `test_points`
         (e.g. the one a TPS transfer of the same scene used) instead of computing one;
         `config` and `fixed_pairs` are then unused. With `rope_length`, it is used only where the
-        test curve is kept as observed; a resampled curve is registered anew.
+        test curve is kept as observed; a resampled curve is registered anew with `config` and
+        `fixed_pairs` (whose test indices then are the rope's nodes).
     rope_length : float, optional
         The physical rope's length, known to the robot whatever its camera sees. Without it
         (the paper's method) the plans keep the length of the observed polyline, which noise
@@ -111,7 +117,10 @@ def tsm_transfer(
         `rope_nodes` nodes and every segment is given the length
         ``rope_length / (rope_nodes - 1)``. A test curve that already is such a rope (N' =
         `rope_nodes` and every segment that long to 1e-12) is kept as it is, so exact
-        observations give bit for bit the result without `rope_length`.
+        observations give bit for bit the result without `rope_length`. Resampling, rather
+        than scaling the observed segments to the length, keeps the grasp index a node of the
+        real rope where points were dropped: a scaled cloud that lost the free end would take
+        its last seen node, the grasped one, out to the full length.
     rope_nodes : int, optional
         With `rope_length` only: the rope's node count, >= 2 (>= 3 for "tangent"). Default N,
         the training curve's: the demonstration was made on the same rope.
@@ -124,7 +133,7 @@ def tsm_transfer(
         from the root, whether or not the camera saw it. `shapes[0]` is then the observed
         curve as that rope, and `positions[0]` its node j_G.
 
-    Theorem 1 with a known length (the paper's Theorem 1 and Eq. 12): with `rope_length` L,
+    Theorem 1 with a known length (the paper's Theorem 1, Eq. 12 and 15): with `rope_length` L,
     every shape integrates unit tangents over segments of L / (rope_nodes - 1), so every
     planned shape has length L, and node j of every frame lies within its arc length
     j L / (rope_nodes - 1) <= L of the root; in particular the grasp trajectory never takes
