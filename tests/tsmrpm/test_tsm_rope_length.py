@@ -26,26 +26,28 @@ def observe(rng, curve, noise_m, drop_fraction):
 @settings(max_examples=10)
 @given(
     seed=st.integers(0, 2**32 - 1),
-    variant=st.sampled_from(VARIANTS),
+    variant=st.sampled_from(VARIANTS + ["cartesian-3d"]),
     noise_m=st.sampled_from([0.0, 0.002, 0.005]),
     drop_fraction=st.sampled_from([0.0, 0.2]),
 )
 def test_theorem_1_every_planned_shape_has_the_known_length(seed, variant, noise_m, drop_fraction):
     rng = np.random.default_rng(seed)
-    train_frames = np.stack([random_curve(rng, 15) for _ in range(4)])
-    rope = random_curve(rng, int(rng.integers(8, 20)))
+    dim = 3 if variant.endswith("3d") else 2
+    variant = variant.removesuffix("-3d")
+    train_frames = np.stack([random_curve(rng, 15, dim) for _ in range(4)])
+    rope = random_curve(rng, int(rng.integers(8, 20)), dim)
     rope_length, rope_nodes = curve_length(rope), int(rng.integers(5, 25))
-    test = observe(rng, rope, noise_m, drop_fraction) + rng.uniform(-0.1, 0.1, 2)
+    test = observe(rng, rope, noise_m, drop_fraction) + rng.uniform(-0.1, 0.1, dim)
     grasp = int(rng.integers(1, 15))
 
     result = tsm_transfer(
         train_frames, test, grasp, variant=variant, rope_length=rope_length, rope_nodes=rope_nodes
     )
 
-    assert result.shapes.shape == (4, rope_nodes, 2)
+    assert result.shapes.shape == (4, rope_nodes, dim)
     np.testing.assert_allclose(curve_length(result.shapes), rope_length, rtol=1e-9, atol=0)
     np.testing.assert_allclose(np.linalg.norm(result.tangents, axis=-1), 1.0, atol=1e-12)
-    np.testing.assert_array_equal(result.shapes[:, 0], np.broadcast_to(test[0], (4, 2)))
+    np.testing.assert_array_equal(result.shapes[:, 0], np.broadcast_to(test[0], (4, dim)))
     np.testing.assert_array_equal(result.positions, result.shapes[:, result.grasp_index])
     # The grasped node never leaves its arc length on the rope, nor any node the rope's length.
     reach = result.grasp_index * rope_length / (rope_nodes - 1)
