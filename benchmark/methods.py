@@ -31,7 +31,8 @@ class Observation:
     Attributes
     ----------
     points : (N', 2) array
-        The observed point cloud, root first (the root is always seen).
+        The observed point cloud, root first. The root is always seen, where the root gripper
+        holds it (the robot knows its own gripper's position exactly).
     rope_length_m : float
         The physical rope's length, which a robot knows without seeing it.
     """
@@ -42,21 +43,29 @@ class Observation:
 
 @dataclass(frozen=True)
 class Plan:
-    """What a method tells the robot: which observed point to grasp and where to take it.
+    """What a method tells the robot: where to grasp the rope and where to take it.
 
     Attributes
     ----------
     grasp_index : int
-        Index into ``observation.points`` of the point the free arm grasps.
+        What the free arm grasps: an index into ``observation.points`` (`grasp_on` "points"),
+        or a node of the rope, 0 its root (`grasp_on` "rope"), for a method that plans on the
+        rope's nodes rather than on the points it saw.
     waypoints : (T, 3) array
         The free TCP's positions, one per demonstration frame.
     yaws : (T,) array
         The free gripper's yaw about the vertical at each waypoint.
+    grasp_on : {"points", "rope"}
     """
 
     grasp_index: int
     waypoints: np.ndarray
     yaws: np.ndarray
+    grasp_on: str = "points"
+
+    def __post_init__(self):
+        if self.grasp_on not in ("points", "rope"):
+            raise ValueError(f"Expected `grasp_on` 'points' or 'rope', got {self.grasp_on!r}.")
 
 
 @dataclass(frozen=True)
@@ -185,11 +194,20 @@ class TpsRpm:
 @dataclass(frozen=True)
 class TsmRpm:
     """TSM-RPM trajectory transfer (Eq. 10-13): training tangents mapped onto the observed
-    rope, the grasp by Eq. (11), the path integrated along the rope (Eq. 12)."""
+    rope, the grasp by Eq. (11), the path integrated along the rope (Eq. 12).
+
+    With `known_length` (the default) the observed curve is taken as the rope of known
+    length: resampled at equal arc lengths to the rope's nodes where noise or dropped points
+    make it differ, so every plan keeps the rope's length (Theorem 1 with a known length,
+    :func:`tsmrpm.tsm_transfer`) and grasps a rope node; on exact observations this is the
+    paper's method bit for bit. Without it, the paper's method: the observed polyline's
+    length is kept, and noise lengthens it.
+    """
 
     name: str = "tsm-rpm"
     anchored: bool = False
     variant: str = "cartesian"  # "cartesian" (Eq. 13, shares TPS-RPM's registration) or "tangent"
+    known_length: bool = True
 
     def registration(self, config: RPMConfig) -> RegistrationRequest | None:
         if self.variant != "cartesian":
@@ -201,20 +219,22 @@ class TsmRpm:
             demonstration.nodes[:, :, :2],
             observation.points,
             demonstration.grasp_index,
-            config=replace(config, rotation_starts=1),  # used by the tangent variant only
+            # The tangent graphs share the arc-length axis: one rotation start (Eq. 10).
+            config=config if self.variant == "cartesian" else replace(config, rotation_starts=1),
             variant=self.variant,
-            fixed_pairs=None
-            if registration is not None
-            else list(_root_pairs(self.anchored)) or None,
+            fixed_pairs=list(_root_pairs(self.anchored)) or None,
             registration=registration,
+            rope_length=observation.rope_length_m if self.known_length else None,
         )
         waypoints = np.hstack([transfer.positions, demonstration.tcp_positions[:, 2:]])
-        return Plan(transfer.grasp_index, waypoints, _yaws(transfer.rotations))
+        grasp_on = "rope" if self.known_length else "points"
+        return Plan(transfer.grasp_index, waypoints, _yaws(transfer.rotations), grasp_on)
 
 
 for _method in (
     TpsRpm(),
     TsmRpm(),
+    TsmRpm("tsm-rpm-paper", known_length=False),
     TpsRpm("tps-rpm-anchored", anchored=True),
     TsmRpm("tsm-rpm-anchored", anchored=True),
     TsmRpm("tsm-rpm-tangent", variant="tangent"),

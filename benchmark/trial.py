@@ -84,7 +84,8 @@ class ObservedState:
 
 def observe(state: RopeState, trial_id: int, config: BenchConfig) -> ObservedState:
     """Observe the test rope of `state`: Gaussian noise and dropped points, seeded per trial
-    with ``np.random.default_rng([seed, trial_id])``; the root is always seen."""
+    with ``np.random.default_rng([seed, trial_id])``; the root is always seen, exactly where
+    the root gripper holds it."""
     rope = config.simulation.rope
     nodes = state.nodes(rope.length_m, rope.segments)
     rng = np.random.default_rng([config.seed, trial_id])
@@ -92,6 +93,7 @@ def observe(state: RopeState, trial_id: int, config: BenchConfig) -> ObservedSta
     kept = np.flatnonzero(
         (rng.random(len(nodes)) >= config.drop_fraction) | (np.arange(len(nodes)) == 0)
     )
+    noisy[0] = nodes[0]  # where the root gripper holds the rope: known exactly
     observation = Observation(points=noisy[kept], rope_length_m=rope.length_m)
     return ObservedState(observation=observation, node_indices=kept, nodes=nodes)
 
@@ -163,7 +165,11 @@ def _execute(
 ) -> TrialOutcome:
     rope, task = config.simulation.rope, TASKS.get(config.task)
     nodes = observed.nodes
-    grasp_index = int(observed.node_indices[plan.grasp_index])
+    on_rope = plan.grasp_on == "rope"
+    grasp_index = int(plan.grasp_index if on_rope else observed.node_indices[plan.grasp_index])
+    if not 0 <= grasp_index <= rope.segments:
+        raise ValueError(f"Expected the plan's grasp on a rope node in [1, {rope.segments}], "
+                         f"got node {grasp_index}.")  # fmt: skip
     planned_distance = max_gripper_distance(nodes[0], nodes[grasp_index], plan.waypoints)
     planned = dict(
         registration_s=registration_s,

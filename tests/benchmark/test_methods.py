@@ -1,0 +1,70 @@
+"""The built-in methods' plans, without the simulation: the known rope length keeps TSM-RPM's
+promise on noisy observations, and changes nothing on exact ones."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from tsmrpm_bench.config import load_config
+from tsmrpm_bench.demonstration import Demonstration
+from tsmrpm_bench.methods import make_plans, max_gripper_distance
+from tsmrpm_bench.trial import observe
+
+from tests.benchmark.runs import SMOKE
+
+STATES = range(0, 7350, 175)  # 42 states over the whole grid
+
+
+@pytest.fixture(scope="module")
+def demo(smoke_run):
+    return Demonstration.load(smoke_run[0] / "demos" / "straighten.npz")[0]
+
+
+def _planned_distances(config, demo, method):
+    distances = []
+    for trial_id in STATES:
+        observed = observe(config.grid.state(trial_id), trial_id, config)
+        planned = make_plans((method,), demo, observed.observation, config.registration)[method]
+        plan = planned.plan
+        node = (
+            plan.grasp_index if plan.grasp_on == "rope" else observed.node_indices[plan.grasp_index]
+        )
+        nodes = observed.nodes
+        distances.append(max_gripper_distance(nodes[0], nodes[node], plan.waypoints))
+    return np.array(distances)
+
+
+@pytest.mark.parametrize("noise_std_m", [0.002, 0.005])
+def test_tsm_rpm_with_the_known_length_never_overstretches_a_noisy_rope(demo, noise_std_m):
+    config = dataclasses.replace(load_config(SMOKE), noise_std_m=noise_std_m)
+    length = config.simulation.rope.length_m
+
+    known = _planned_distances(config, demo, "tsm-rpm")
+    paper = _planned_distances(config, demo, "tsm-rpm-paper")
+
+    assert known.max() <= length
+    assert (paper > length).mean() > 0.25  # the paper's version keeps the noisy polyline's length
+
+
+def test_on_exact_observations_the_known_length_changes_no_plan(demo):
+    config = load_config(SMOKE)
+    for trial_id in config.trial_ids():
+        observed = observe(config.grid.state(trial_id), trial_id, config)
+        plans = make_plans(
+            ("tsm-rpm", "tsm-rpm-paper"), demo, observed.observation, config.registration
+        )
+        known, paper = plans["tsm-rpm"].plan, plans["tsm-rpm-paper"].plan
+        assert known.grasp_index == paper.grasp_index
+        np.testing.assert_array_equal(known.waypoints, paper.waypoints)
+        np.testing.assert_array_equal(known.yaws, paper.yaws)
+
+
+def test_the_observed_root_is_where_the_root_gripper_holds_it():
+    config = dataclasses.replace(load_config(SMOKE), noise_std_m=0.005, drop_fraction=0.5)
+    for trial_id in config.trial_ids():
+        observed = observe(config.grid.state(trial_id), trial_id, config)
+        np.testing.assert_array_equal(observed.observation.points[0], observed.nodes[0])
+        assert observed.node_indices[0] == 0
+        assert not np.allclose(
+            observed.observation.points[1:], observed.nodes[observed.node_indices[1:]]
+        )
