@@ -1,25 +1,28 @@
 """Comparing two runs: are their rows the same apart from timing, and how do Table I's
 figures move?
 
-Rows are matched on (trial_id, method). Every column but the timing ones
-(`trial.TIMING_COLUMNS`) is compared as the CSV holds it, so "identical" means identical to
-the last digit. The figures are paired over the trials both runs have: per method the mean
-difference (B - A) of registration time, distortion (trials ok in both), overstretch and
+Rows are matched on (trial_id, method), each run read through :func:`rows.read_rows`, so a
+folder written in an older row format compares with a new one. Every column both runs have
+but the timing ones (`trial.TIMING_COLUMNS`) is compared as the CSV holds it, so
+"identical" means identical to the last digit; a column only one run has is listed as added
+or removed, not counted as a difference. The figures are paired over the trials both runs
+have: per method the mean difference (B - A) of registration time, distortion (trials ok in both), overstretch and
 severing, with a 95% interval (normal approximation, 1.96 standard errors).
 """
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tsmrpm_bench.trial import COLUMNS, TIMING_COLUMNS
+from tsmrpm_bench.rows import RowsError, read_rows
+from tsmrpm_bench.trial import TIMING_COLUMNS
 
 FIGURES = (
     ("registration_s", "registration (ms)", 1e3),
-    ("distortion", "distortion (1e-5)", 1e5),
+    ("distortion_m2", "distortion (1e-5 m^2)", 1e5),
+    ("paper_distortion_m2", "paper's distortion (1e-5 m^2)", 1e5),
     ("overstretched", "overstretched (%)", 1e2),
     ("severed", "severed (%)", 1e2),
 )
@@ -48,12 +51,16 @@ class Comparison:
         Rows one run has and the other lacks.
     differing : list of (trial_id, method, column, value_a, value_b)
         Cells that differ, timing columns excepted.
+    added, removed : list of str
+        Columns only B has, and only A has (not compared).
     figures : {method: {label: Difference}}
     """
 
     only_a: list[tuple[int, str]]
     only_b: list[tuple[int, str]]
     differing: list[tuple[int, str, str, str, str]]
+    added: list[str] = field(default_factory=list)
+    removed: list[str] = field(default_factory=list)
     figures: dict[str, dict[str, Difference]] = field(default_factory=dict)
 
     @property
@@ -63,9 +70,10 @@ class Comparison:
 
 def compare_runs(run_a: Path, run_b: Path) -> Comparison:
     """Compare the trials.csv of two run folders (or two trials.csv files)."""
-    rows_a, rows_b = _rows(Path(run_a)), _rows(Path(run_b))
+    columns_a, rows_a = _rows(Path(run_a))
+    columns_b, rows_b = _rows(Path(run_b))
     common = sorted(rows_a.keys() & rows_b.keys())
-    compared = [c for c in COLUMNS if c not in TIMING_COLUMNS]
+    compared = [c for c in columns_a if c in columns_b and c not in TIMING_COLUMNS]
     differing = [
         (trial_id, method, column, rows_a[key].get(column, ""), rows_b[key].get(column, ""))
         for key in common
@@ -79,10 +87,12 @@ def compare_runs(run_a: Path, run_b: Path) -> Comparison:
         figures[method] = {}
         for column, label, scale in FIGURES:
             pairs = [(rows_a[k], rows_b[k]) for k in keys]
-            if column == "distortion":
+            if column not in columns_a or column not in columns_b:
+                continue
+            if column.endswith("distortion_m2"):
                 pairs = [(a, b) for a, b in pairs if a["status"] == b["status"] == "ok"]
             deltas = [
-                scale * (float(b[column]) - float(a[column]))
+                scale * (_value(b[column]) - _value(a[column]))
                 for a, b in pairs
                 if _number(a.get(column)) and _number(b.get(column))
             ]
@@ -91,6 +101,8 @@ def compare_runs(run_a: Path, run_b: Path) -> Comparison:
         only_a=sorted(rows_a.keys() - rows_b.keys()),
         only_b=sorted(rows_b.keys() - rows_a.keys()),
         differing=differing,
+        added=[c for c in columns_b if c not in columns_a],
+        removed=[c for c in columns_a if c not in columns_b],
         figures=figures,
     )
 
@@ -115,6 +127,9 @@ def summary(comparison: Comparison, run_a: Path, run_b: Path, listed: int = 20) 
                 lines.append(f"  {column}: differs in {len(trials)} states ({shown}{more})")
             for trial_id, method, column, a, b in comparison.differing[:listed]:
                 lines.append(f"    trial {trial_id} {method} {column}: {a!r} -> {b!r}")
+    for name, columns in (("added in B", comparison.added), ("removed in B", comparison.removed)):
+        if columns:
+            lines.append(f"columns {name} (not compared): {', '.join(columns)}")
     lines.append("Table I figures, B - A (mean over paired trials, 95% interval):")
     for method, figures in comparison.figures.items():
         cells = [
@@ -124,19 +139,22 @@ def summary(comparison: Comparison, run_a: Path, run_b: Path, listed: int = 20) 
     return "\n".join(lines)
 
 
-def _rows(path: Path) -> dict[tuple[int, str], dict[str, str]]:
-    file = path / "trials.csv" if path.is_dir() else path
-    if not file.is_file():
-        raise CompareError(f"{file} does not exist: expected a run folder holding trials.csv")
-    with file.open(newline="") as handle:
-        reader = csv.DictReader(handle)
-        missing = {"trial_id", "method", "status"} - set(reader.fieldnames or ())
-        if missing:
-            raise CompareError(f"{file} is not a trials CSV: it lacks {', '.join(missing)}")
-        return {(int(row["trial_id"]), row["method"]): row for row in reader}
+def _rows(path: Path) -> tuple[list[str], dict[tuple[int, str], dict[str, str]]]:
+    try:
+        columns, rows = read_rows(path)
+    except RowsError as error:
+        raise CompareError(str(error)) from None
+    return columns, {(int(row["trial_id"]), row["method"]): row for row in rows}
+
+
+def _value(text: str) -> float:
+    booleans = {"True": 1.0, "False": 0.0}
+    return booleans[text] if text in booleans else float(text)
 
 
 def _number(text: str | None) -> bool:
+    if text in ("True", "False"):
+        return True
     try:
         return text not in (None, "") and math.isfinite(float(text))
     except ValueError:

@@ -1,31 +1,40 @@
-"""Reports of a finished run: Table I beside the paper's, figures, and report.md.
+"""Reports of a run: Table I beside the paper's, figures, and report.md, with provenance.
 
-`write_report(OUT)` reads `OUT/trials.csv` (and `OUT/run.json` and `OUT/demos/` for the
-figures that replay a trial) and writes `table1.md`, `table1.csv`, `figures/*.png` and
-`report.md` into OUT.
+`write_report(OUT)` reads `OUT/trials.csv` through :func:`rows.trials_frame` (so folders of
+older row formats read too), `OUT/run.json`, and `OUT/demos/` for the figures that replay a
+trial through the sweep's own trial path. It writes `table1.md`, `table1.csv`,
+`parameters.csv` (the methods' and the observation's settings, joinable on `method`),
+`figures/*.png`, `report.md` and the folder's `README.md`, all or nothing: the files are
+made in a scratch folder and moved into OUT only once every one of them exists.
+
+A run that has not finished (run.json without `finished`) is refused with the command that
+resumes it; `partial=True` reports the rows it has so far (`rows.csv`), marked partial.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
+import shutil
+import subprocess
+import tempfile
+from datetime import UTC, datetime
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pandas as pd
+from tsmrpm_bench.config import BenchConfig
+from tsmrpm_bench.demonstration import Demonstration
+from tsmrpm_bench.methods import METHODS
+from tsmrpm_bench.plugins import PluginError, load_plugins
+from tsmrpm_bench.rows import RowsError, trials_frame
+from tsmrpm_bench.sim.rope import RopeConfig
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from tsmrpm_bench.config import BenchConfig  # noqa: E402
-from tsmrpm_bench.demonstration import Demonstration  # noqa: E402
-from tsmrpm_bench.methods import METHODS  # noqa: E402
-from tsmrpm_bench.plugins import PluginError, load_plugins  # noqa: E402
-from tsmrpm_bench.sim.render import save_snapshot, snapshot  # noqa: E402
-from tsmrpm_bench.sim.rope import RopeConfig  # noqa: E402
-from tsmrpm_bench.sim.scene import Scene  # noqa: E402
-from tsmrpm_bench.trial import STATE_COLUMNS, replay  # noqa: E402
+from tsmrpm import RPMConfig
 
-# Table I of the paper: 7350 trials per method; distortion in units of 1e-5.
+# Table I of the paper: 7350 trials per method. Its distortion is the objective of Eq. (1)
+# with the plain algorithm, so it sits beside our `paper_distortion_m2`.
 PAPER_TABLE = {
     "tps-rpm": {
         "registration_s": (0.2735, 0.0093),
@@ -39,96 +48,304 @@ PAPER_TABLE = {
     },
 }
 PAPER_TRIALS = 7350
-STATE_LABELS = {
-    "p0_x_m": "P0 x (m)",
-    "p0_y_m": "P0 y (m)",
-    "theta0_deg": "theta0 (deg)",
-    "l0_m": "L0 (m)",
-    "theta_c_deg": "theta_c (deg)",
+# How the paper writes the methods' names; other methods keep their own.
+METHOD_LABELS = {
+    "tps-rpm": "TPS-RPM",
+    "tsm-rpm": "TSM-RPM",
+    "tsm-rpm-paper": "TSM-RPM (observed length)",
+    "tps-rpm-anchored": "TPS-RPM (root anchored)",
+    "tsm-rpm-anchored": "TSM-RPM (root anchored)",
+    "tsm-rpm-tangent": "TSM-RPM (Eq. 10)",
 }
+Z95 = 1.959963984540054
+TABLE_NOTE = (
+    "Rates are the share of a method's trials with a 95% Wilson interval in brackets and the "
+    "count in parentheses; mean ± sd is the mean and one standard deviation over the trials "
+    "that ran ok; median [IQR] gives the quartiles. Distortion is the objective of Eq. (1) "
+    "registering the demonstration's final shape onto the trial's (root frames, 1e-5 m^2): "
+    "ours with the run's registration settings, the paper's measure with the plain algorithm "
+    "(no affine regularisation, one start), the measure the paper's row uses. The methods "
+    "share one registration per state, so their registration times differ only by their "
+    "transfer."
+)
 
 
 class ReportError(ValueError):
     """A run folder that cannot be reported on."""
 
 
-def load_trials(out: Path) -> pd.DataFrame:
-    path = Path(out) / "trials.csv"
+def method_label(method: str) -> str:
+    """A method's name as the paper writes it (its own name if the paper has none)."""
+    return METHOD_LABELS.get(method, method)
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson's score interval of a proportion (95% by default); (nan, nan) for n = 0."""
+    if n == 0:
+        return float("nan"), float("nan")
+    rate = successes / n
+    centre = (rate + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
+
+
+def load_trials(out: Path, partial: bool = False) -> pd.DataFrame:
+    """The run's rows in the current format; with `partial`, those of rows.csv so far."""
+    out = Path(out)
+    path = out / ("rows.csv" if partial else "trials.csv")
     if not path.exists():
         raise ReportError(
             f"{path} does not exist: run `tsmrpm-bench run --out {out}` first (or point "
             "`report` at a folder that holds a run)."
         )
-    trials = pd.read_csv(path, keep_default_na=True)
+    try:
+        trials = trials_frame(path)
+    except RowsError as error:
+        raise ReportError(str(error)) from None
     if trials.empty:
         raise ReportError(f"{path} holds no trials.")
-    return trials
+    trials = trials.drop_duplicates(["trial_id", "method"], keep="last")
+    return trials.sort_values(["trial_id", "method"], kind="stable").reset_index(drop=True)
 
 
-def table1(trials: pd.DataFrame, with_paper: bool = True) -> pd.DataFrame:
-    """Per method: n, mean and std of registration time (ms) and distortion, overstretched and
-    severed counts, trials per status; then the paper's rows if `with_paper`."""
+def _rate_cells(prefix: str, mask: pd.Series) -> dict:
+    count, n = int(mask.fillna(False).sum()), len(mask)
+    low, high = wilson_interval(count, n)
+    return {
+        prefix: count,
+        f"{prefix}_rate": count / n if n else float("nan"),
+        f"{prefix}_low": low,
+        f"{prefix}_high": high,
+    }
+
+
+def _spread(prefix: str, values: pd.Series, scale: float) -> dict:
+    values = scale * values.dropna()
+    return {
+        f"{prefix}_mean": values.mean(),
+        f"{prefix}_std": values.std(),
+        f"{prefix}_median": values.median(),
+        f"{prefix}_q1": values.quantile(0.25),
+        f"{prefix}_q3": values.quantile(0.75),
+    }
+
+
+def table1(
+    trials: pd.DataFrame, with_paper: bool = True, grid_states: int = PAPER_TRIALS
+) -> pd.DataFrame:
+    """Per method: n, registration time (ms) and both distortions (m^2) as mean, sd, median
+    and quartiles, overstretched, severed and ok as counts and rates with 95% Wilson
+    intervals, trials per status; then the paper's rows if `with_paper`."""
     statuses = sorted(set(trials["status"]) | {"ok"})
+    states = trials["trial_id"].nunique()
     rows = []
     for method, group in trials.groupby("method", sort=False):
         ok = group[group["status"] == "ok"]
         row = {
             "method": method,
+            "label": method_label(method),
             "source": "this run",
             "n": len(group),
-            "registration_ms_mean": 1e3 * group["registration_s"].mean(),
-            "registration_ms_std": 1e3 * group["registration_s"].std(),
-            "distortion_mean": ok["distortion"].mean(),
-            "distortion_std": ok["distortion"].std(),
-            "overstretched": int(group["overstretched"].sum()),
-            "severed": int(group["severed"].sum()),
+            "states_of_grid": f"{states} of {grid_states}",
+            **_spread("registration_ms", group["registration_s"], 1e3),
+            **_spread("distortion_m2", ok["distortion_m2"], 1.0),
         }
+        if "paper_distortion_m2" in ok:
+            row.update(_spread("paper_distortion_m2", ok["paper_distortion_m2"], 1.0))
+        row.update(_rate_cells("overstretched", group["overstretched"]))
+        row.update(_rate_cells("severed", group["severed"]))
+        row.update(_rate_cells("ok", group["status"] == "ok"))
         row.update({f"status_{s}": int((group["status"] == s).sum()) for s in statuses})
         rows.append(row)
     for method, paper in PAPER_TABLE.items() if with_paper else ():
+        low, high = wilson_interval(paper["overstretched"], PAPER_TRIALS)
         rows.append(
             {
                 "method": method,
+                "label": method_label(method),
                 "source": "paper",
                 "n": PAPER_TRIALS,
+                "states_of_grid": f"{PAPER_TRIALS} of {PAPER_TRIALS}",
                 "registration_ms_mean": round(1e3 * paper["registration_s"][0], 9),
                 "registration_ms_std": round(1e3 * paper["registration_s"][1], 9),
-                "distortion_mean": paper["distortion"][0],
-                "distortion_std": paper["distortion"][1],
+                "paper_distortion_m2_mean": paper["distortion"][0],
+                "paper_distortion_m2_std": paper["distortion"][1],
                 "overstretched": paper["overstretched"],
+                "overstretched_rate": paper["overstretched"] / PAPER_TRIALS,
+                "overstretched_low": low,
+                "overstretched_high": high,
             }
         )
     table = pd.DataFrame(rows)
-    for column in ["n", "overstretched", "severed", *[c for c in table if c.startswith("status_")]]:
-        table[column] = table[column].astype("Int64")
+    counts = ["n", "overstretched", "severed", "ok", *[c for c in table if c.startswith("status_")]]
+    for column in counts:
+        if column in table:
+            table[column] = table[column].astype("Int64")
     return table
 
 
-def table1_markdown(table: pd.DataFrame) -> str:
-    status_columns = [c for c in table if c.startswith("status_")]
+def rate_text(row: pd.Series, prefix: str) -> str:
+    """'54.8% [53.6, 55.9] (4025/7350)'; empty where the row has no such count."""
+    if prefix not in row or pd.isna(row[prefix]):
+        return ""
+    return (
+        f"{100 * row[f'{prefix}_rate']:.1f}% [{100 * row[f'{prefix}_low']:.1f}, "
+        f"{100 * row[f'{prefix}_high']:.1f}] ({int(row[prefix])}/{int(row['n'])})"
+    )
+
+
+def _mean_sd(row: pd.Series, prefix: str, scale: float, digits: int) -> str:
+    mean, std = row.get(f"{prefix}_mean"), row.get(f"{prefix}_std")
+    if mean is None or pd.isna(mean):
+        return ""
+    return f"{scale * mean:.{digits}f} ± {scale * std:.{digits}f}"
+
+
+def _median_iqr(row: pd.Series, prefix: str, scale: float, digits: int) -> str:
+    median = row.get(f"{prefix}_median")
+    if median is None or pd.isna(median):
+        return ""
+    q1, q3 = scale * row[f"{prefix}_q1"], scale * row[f"{prefix}_q3"]
+    return f"{scale * median:.{digits}f} [{q1:.{digits}f}, {q3:.{digits}f}]"
+
+
+def table1_markdown(table: pd.DataFrame, provenance: dict | None = None) -> str:
+    """Table I as Markdown, its note under it, and the run's provenance if given."""
+    status_columns = [c for c in table if c.startswith("status_") and c != "status_ok"]
     header = [
         "method",
         "source",
-        "n",
-        "registration time (ms)",
-        "shape distortion (1e-5)",
+        "states",
+        "registration time (ms), mean ± sd",
+        "median [IQR]",
+        "distortion (1e-5 m²), mean ± sd",
+        "median [IQR]",
+        "paper's measure (1e-5 m²), mean ± sd",
         "overstretched",
         "severed",
+        "ok",
     ] + [c.removeprefix("status_") for c in status_columns]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, row in table.iterrows():
         cells = [
-            row["method"],
+            row["label"],
             row["source"],
-            _integer(row["n"]),
-            f"{row['registration_ms_mean']:.1f} ± {row['registration_ms_std']:.1f}",
-            f"{1e5 * row['distortion_mean']:.3f} ± {1e5 * row['distortion_std']:.3f}",
-            _integer(row["overstretched"]),
-            _integer(row["severed"]),
+            row["states_of_grid"],
+            _mean_sd(row, "registration_ms", 1.0, 1),
+            _median_iqr(row, "registration_ms", 1.0, 1),
+            _mean_sd(row, "distortion_m2", 1e5, 3),
+            _median_iqr(row, "distortion_m2", 1e5, 3),
+            _mean_sd(row, "paper_distortion_m2", 1e5, 3),
+            rate_text(row, "overstretched"),
+            rate_text(row, "severed"),
+            rate_text(row, "ok"),
             *(_integer(row[c]) for c in status_columns),
         ]
         lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+    notes = [TABLE_NOTE]
+    ours = table[table["source"] == "this run"]
+    if len(ours) and not ours["states_of_grid"].str.startswith(f"{PAPER_TRIALS} of").all():
+        notes.append(
+            f"This run is a subset ({ours['states_of_grid'].iloc[0]} states of the grid); the "
+            f"paper's rows are over all {PAPER_TRIALS}."
+        )
+    if provenance:
+        notes.append(provenance_line(provenance))
+    return "\n".join(lines) + "\n\n" + "\n\n".join(notes) + "\n"
+
+
+def provenance(out: Path, info: dict, trials: pd.DataFrame, partial: bool) -> dict:
+    """Where the rows come from: the run's commit, config, dates, machine and n, and the
+    commit that wrote the report."""
+    config = info.get("config")
+    digest = (
+        hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:12]
+        if config
+        else ""
+    )
+    machine = info.get("machine", {})
+    return {
+        "run_folder": str(out),
+        "run_commit": info.get("git_commit", ""),
+        "run_uncommitted_changes": info.get("git_uncommitted_changes", ""),
+        "config": shipped_config_name(config) or "custom",
+        "config_sha256": digest,
+        "task": (config or {}).get("task", ""),
+        "run_started": info.get("first_started", info.get("started", "")),
+        "run_finished": info.get("finished", ""),
+        "machine": f"{machine.get('platform', '?')}, {machine.get('cpu_count', '?')} cores, "
+        f"{info.get('workers', '?')} workers",
+        "versions": ", ".join(f"{k} {v}" for k, v in info.get("versions", {}).items()),
+        "states": int(trials["trial_id"].nunique()),
+        "trials": len(trials),
+        "partial": partial,
+        "report_commit": _git_commit(),
+        "report_written": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+
+
+def provenance_line(info: dict) -> str:
+    partial = " PARTIAL (an unfinished run)." if info["partial"] else ""
+    return (
+        f"Run at commit {info['run_commit'][:10] or '?'} with config {info['config']} "
+        f"(sha256 {info['config_sha256']}), task {info['task']}, {info['states']} states, "
+        f"{info['trials']} trials; started {info['run_started']}, finished "
+        f"{info['run_finished'] or '-'}; {info['machine']}; {info['versions']}. Report "
+        f"written {info['report_written']} at commit {info['report_commit'][:10] or '?'}." + partial
+    )
+
+
+def shipped_config_name(config: dict | None) -> str | None:
+    """The name of the shipped config equal to `config` (run.json's), if one is."""
+    if not config:
+        return None
+    from tsmrpm_bench import configs
+    from tsmrpm_bench.config import load_config
+
+    for path in sorted(Path(configs.__file__).parent.glob("*.toml")):
+        try:
+            if load_config(path).to_dict() == config:
+                return path.stem
+        except Exception:  # noqa: BLE001 - a shipped config that does not load matches nothing
+            continue
+    return None
+
+
+def parameters_table(config: BenchConfig) -> pd.DataFrame:
+    """One row per method: its own settings (the method object's fields), the observation's
+    noise and drop fraction, the seed, and the registration settings that differ from
+    `RPMConfig()`; joinable with the rows on `method`."""
+    default = RPMConfig()
+    changed = {
+        f.name: getattr(config.registration, f.name)
+        for f in dataclasses.fields(RPMConfig)
+        if getattr(config.registration, f.name) != getattr(default, f.name)
+    }
+    rows = []
+    for name in config.methods:
+        method = METHODS.get(name) if name in METHODS.names() else None
+        own = (
+            {
+                f.name: getattr(method, f.name)
+                for f in dataclasses.fields(method)
+                if f.name != "name"
+            }
+            if method is not None and dataclasses.is_dataclass(method)
+            else {}
+        )
+        rows.append(
+            {
+                "method": name,
+                "label": method_label(name),
+                "method_settings": "; ".join(f"{k}={v}" for k, v in own.items()),
+                "task": config.task,
+                "seed": config.seed,
+                "noise_std_m": config.noise_std_m,
+                "drop_fraction": config.drop_fraction,
+                "registration_changed": "; ".join(f"{k}={v}" for k, v in changed.items()),
+            }
+        )
+    return pd.DataFrame(rows)
 
 
 def summary_lines(trials: pd.DataFrame) -> list[str]:
@@ -137,36 +354,87 @@ def summary_lines(trials: pd.DataFrame) -> list[str]:
         ok = int((group["status"] == "ok").sum())
         failed = {s: int(n) for s, n in group["status"].value_counts().items() if s != "ok"}
         failures = ", ".join(f"{n} {s}" for s, n in failed.items()) or "none failed"
+        over, severed = int(group["overstretched"].sum()), int(group["severed"].sum())
         lines.append(
-            f"{method}: {int(group['overstretched'].sum())} of {len(group)} trials overstretched "
-            f"the rope, {int(group['severed'].sum())} severed it; {ok} ran ok ({failures}); "
-            f"median distortion {group['distortion'].median():.3g}, median registration "
+            f"{method_label(method)} ({method}): {over} of {len(group)} trials overstretched the "
+            f"rope, {severed} severed it; {ok} ran ok ({failures}); median distortion "
+            f"{1e5 * group['distortion_m2'].median():.3g}e-5 m^2, median registration "
             f"{1e3 * group['registration_s'].median():.0f} ms."
         )
     return lines
 
 
-def write_report(out: Path) -> list[Path]:
-    """Write every report file into `out`; returns the paths written."""
+def unfinished_message(out: Path, info: dict) -> str:
+    """What an unfinished run lacks, and the command that resumes it."""
+    done = 0
+    if (out / "rows.csv").exists():
+        try:
+            rows = trials_frame(out / "rows.csv")
+            methods = set(info.get("config", {}).get("methods", ()))
+            per_state = rows.groupby("trial_id")["method"].agg(set)
+            done = int(sum(methods <= found for found in per_state))
+        except RowsError:
+            done = 0
+    command = info.get("command") or resume_command(out, info)
+    return (
+        f"{out} holds an unfinished run ({done} of {info.get('trials_requested', '?')} states "
+        f"done; run.json has no `finished`). Resume it with\n  {command}\nor report the "
+        f"rows it has so far, marked partial, with `tsmrpm-bench report --partial {out}`."
+    )
+
+
+def resume_command(out: Path, info: dict) -> str:
+    config = info.get("config") or {}
+    name = shipped_config_name(config) or "CONFIG.toml"
+    command = f"tsmrpm-bench run --config {name} --out {out} --resume"
+    everything = len(config.get("trials") or ()) or _grid_size(config)
+    if info.get("trials_requested") not in (None, everything):
+        command += " --trials ... (the same --trials or --limit as the first run)"
+    if info.get("workers"):
+        command += f" --workers {info['workers']}"
+    return command
+
+
+def write_report(out: Path, partial: bool = False) -> list[Path]:
+    """Write every report file into `out`, all or none; returns the paths written."""
     out = Path(out)
-    trials = load_trials(out)
-    figures = out / "figures"
-    figures.mkdir(parents=True, exist_ok=True)
-    config, demo = _run_config(out)
+    info = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
+    if info and "finished" not in info and not partial:
+        raise ReportError(unfinished_message(out, info))
+    partial = partial and bool(info) and "finished" not in info
+    trials = load_trials(out, partial=partial)
+    config, demo = _run_config(out, info)
+    scratch = Path(tempfile.mkdtemp(prefix=".report-", dir=out))
+    try:
+        names = _write_all(out, scratch, trials, info, config, demo, partial)
+        written = _move_into(scratch, out, names)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return written
+
+
+def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
+    from tsmrpm_bench import figures as plots
+
     rope_length_m = (config.simulation.rope if config else RopeConfig()).length_m
     with_paper = config is None or config.task == "straighten"
-    table = table1(trials, with_paper)
-    table.to_csv(out / "table1.csv", index=False)
-    markdown = table1_markdown(table)
-    (out / "table1.md").write_text(markdown)
-    written = [out / "table1.csv", out / "table1.md"]
-    written += [
-        _by_parameter(trials, figures / "by_parameter.png"),
-        _distributions(trials, figures / "distributions.png"),
-        _gripper_distance(trials, rope_length_m, figures / "gripper_distance.png"),
-    ]
+    grid_states = len(config.grid) if config else PAPER_TRIALS
+    table = table1(trials, with_paper, grid_states)
+    source = provenance(out, info, trials, partial)
+    for key, value in source.items():
+        table[key] = value
+    table.to_csv(scratch / "table1.csv", index=False)
+    markdown = table1_markdown(table, source)
+    (scratch / "table1.md").write_text(markdown)
+    names = ["table1.csv", "table1.md"]
+    if config is not None:
+        parameters_table(config).to_csv(scratch / "parameters.csv", index=False)
+        names.append("parameters.csv")
+    figures = scratch / "figures"
+    figures.mkdir()
+    drawn = plots.row_figures(trials, rope_length_m, figures)
     notes = []
-    showcase = showcase_trial(trials)
+    showcase = plots.showcase_trial(trials)
     if config is None or demo is None:
         notes.append(
             "The trial figures need the run's run.json and demos/; this folder lacks them."
@@ -176,208 +444,128 @@ def write_report(out: Path) -> list[Path]:
     elif unknown := sorted(set(trials["method"]) - set(METHODS.names())):
         notes.append(f"No trial is replayed: methods {', '.join(unknown)} are not registered.")
     else:
-        written += _trial_figures(
-            showcase, list(dict.fromkeys(trials["method"])), config, demo, figures
-        )
+        methods = list(dict.fromkeys(trials["method"]))
+        drawn += plots.trial_figures(showcase, methods, config, demo, figures)
     if not with_paper:
         notes.append(f"The paper's Table I is for the straighten task, not {config.task}.")
-    report = ["# Benchmark report", ""]
+    report = ["# Benchmark report" + (" (partial)" if partial else ""), ""]
     report += [f"- {line}" for line in summary_lines(trials)] + [""]
     report += ["## Table I", "", markdown]
     report += [f"_{note}_\n" for note in notes]
     report += ["## Figures", ""]
-    for path in written[2:]:
-        report += [f"![{path.stem}](figures/{path.name})", ""]
-    (out / "report.md").write_text("\n".join(report))
-    return [*written, out / "report.md"]
+    for path, caption in drawn:
+        report += [f"![{path.stem}](figures/{path.name})", "", caption, ""]
+    report += ["## Provenance", ""]
+    report += [f"- {key}: {value}" for key, value in source.items()] + [""]
+    (scratch / "report.md").write_text("\n".join(report))
+    (scratch / "README.md").write_text(folder_readme())
+    return [*names, "figures", "report.md", "README.md"]
 
 
-def _run_config(out: Path) -> tuple[BenchConfig | None, Demonstration | None]:
-    run = out / "run.json"
-    if not run.exists():
+def _move_into(scratch: Path, out: Path, names: list[str]) -> list[Path]:
+    written = []
+    for name in names:
+        target = out / name
+        if target.is_dir():
+            shutil.rmtree(target)
+        (scratch / name).replace(target)
+        written += sorted(target.iterdir()) if target.is_dir() else [target]
+    return written
+
+
+def folder_readme() -> str:
+    """The README of a run folder: its files and the columns of its rows."""
+    from tsmrpm_bench.trial import COLUMNS
+
+    described = dict(COLUMN_DOCS)
+    columns = "\n".join(f"- `{c}`: {described.get(c, '')}" for c in COLUMNS)
+    return FOLDER_README.format(columns=columns)
+
+
+COLUMN_DOCS = {
+    "trial_id": "the state's index in the grid (x slowest, theta_c fastest)",
+    "task": "the task's name",
+    "method": "the method's name (`parameters.csv` gives its settings)",
+    "p0_x_m": "root position P0, x (m)",
+    "p0_y_m": "root position P0, y (m)",
+    "theta0_deg": "root heading theta0 (deg)",
+    "l0_m": "length of the first side L0 (m)",
+    "theta_c_deg": "interior corner angle theta_c (deg)",
+    "registration_s": "the method's registration (shared with the methods declaring the same "
+    "one) plus its own transfer (s)",
+    "distortion_m2": "objective of Eq. (1) registering the demonstration's final shape onto the "
+    "trial's, both in their root's frame, with the run's registration settings (m^2)",
+    "paper_distortion_m2": "the same with the paper's plain algorithm (no affine "
+    "regularisation, one start), the measure of the paper's Table I (m^2)",
+    "max_gripper_distance_m": "largest distance between the grippers along the plan (m)",
+    "overstretched": "True when that distance exceeds the rope's length (the paper's criterion)",
+    "max_executed_distance_m": "largest gripper distance the simulation reached (m)",
+    "severed": "True when the simulated rope severed",
+    "severed_frame": "the waypoint being approached when it severed; empty if it did not",
+    "grasp_index": "the rope node the free arm grasped (0 = root)",
+    "ik_max_error_m": "largest IK tracking error (m)",
+    "sim_steps": "simulation steps",
+    "status": "ok, unreachable, unplannable, sim_error or error",
+    "error": "the error's message where status is not ok",
+    "wall_s": "wall time of the trial (s)",
+}
+
+FOLDER_README = """# A run of tsmrpm-bench
+
+A *state* is a grid point (P0, theta0, L0, theta_c), named by its index `trial_id`; a *trial*
+is a state planned by one method and simulated: one row of `trials.csv`.
+
+- `run.json`: the config, package versions, git commit, machine, start and end, totals.
+- `rows.csv`: rows appended as states finish (a resumed run continues it).
+- `trials.csv`: every row, sorted by (trial_id, method); one per trial.
+- `demos/`: the recorded demonstration of the task.
+- `parameters.csv`: per method its settings, the observation's noise and drop fraction and
+  the registration settings that differ from the default; join on `method`.
+- `table1.md`, `table1.csv`, `report.md`, `figures/`: written by `tsmrpm-bench report`.
+
+Columns of `trials.csv` (SI units; an empty cell is a value not measured):
+
+{columns}
+
+Folders written before the booleans and units were spelled out read the same
+(`tsmrpm_bench.rows.read_rows`): there `overstretched` and `severed` are 0/1,
+`severed_frame` is -1 when the rope did not sever, `distortion` is `distortion_m2`, and
+`paper_distortion_m2` is absent.
+"""
+
+
+def _run_config(out: Path, info: dict) -> tuple[BenchConfig | None, Demonstration | None]:
+    if not info:
         return None, None
-    config = BenchConfig.from_dict(json.loads(run.read_text())["config"])
+    config = BenchConfig.from_dict(info["config"])
     try:
         load_plugins(config.plugins)
     except PluginError as error:
-        raise ReportError(f"{run}: the run's plug-ins cannot be loaded: {error}") from None
+        raise ReportError(
+            f"{out / 'run.json'}: the run's plug-ins cannot be loaded: {error}"
+        ) from None
     demo_path = out / "demos" / f"{config.task}.npz"
     if not demo_path.exists():
         return config, None
     return config, Demonstration.load(demo_path)[0]
 
 
-def showcase_trial(trials: pd.DataFrame) -> int | None:
-    """A trial that every method ran ok and some method overstretched (the middle one of
-    those), else the first that every method ran ok; None if there is none."""
-    ok = trials.groupby("trial_id")["status"].apply(lambda s: bool((s == "ok").all()))
-    candidates = list(ok[ok].index)
-    if not candidates:
-        return None
-    stretched = set(trials.loc[trials["overstretched"] == 1, "trial_id"])
-    both = [t for t in candidates if t in stretched]
-    return int(both[len(both) // 2] if both else candidates[0])
+def _grid_size(config: dict) -> int:
+    grid = config.get("grid") or {}
+    return int(np.prod([len(v) for v in grid.values()])) if grid else 0
 
 
-def _style(ax, title: str, xlabel: str, ylabel: str) -> None:
-    ax.set_title(title)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3)
-
-
-def _by_parameter(trials: pd.DataFrame, path: Path) -> Path:
-    fig, axes = plt.subplots(2, len(STATE_COLUMNS), figsize=(18, 7), constrained_layout=True)
-    for column, (top, bottom) in zip(STATE_COLUMNS, axes.T, strict=True):
-        for method, group in trials.groupby("method", sort=False):
-            by = group.groupby(column)
-            top.plot(by["overstretched"].mean() * 100, marker="o", label=method)
-            bottom.plot(by["distortion"].median(), marker="o", label=method)
-        _style(top, f"Overstretch rate by {STATE_LABELS[column]}", STATE_LABELS[column], "%")
-        _style(
-            bottom,
-            f"Median distortion by {STATE_LABELS[column]}",
-            STATE_LABELS[column],
-            "distortion (objective of Eq. 1)",
-        )
-        bottom.set_yscale("log")
-    axes[0, 0].legend()
-    fig.suptitle("TPS-RPM vs TSM-RPM across the initial states")
-    return _save(fig, path)
-
-
-def _distributions(trials: pd.DataFrame, path: Path) -> Path:
-    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
-    positive = trials["distortion"][trials["distortion"] > 0]
-    if len(positive):
-        bins = np.logspace(np.log10(positive.min()), np.log10(positive.max()) + 1e-9, 50)
-        for method, group in trials.groupby("method", sort=False):
-            values = group["distortion"][group["distortion"] > 0]
-            left_out = int((group["distortion"] <= 0).sum())
-            label = f"{method} (n={len(values)}" + (
-                f", {left_out} <= 0 not shown)" if left_out else ")"
-            )
-            left.hist(values, bins=bins, alpha=0.6, label=label)
-        left.set_xscale("log")
-    _style(
-        left, "Shape distortion per trial", "distortion (objective of Eq. 1, log scale)", "trials"
-    )
-    left.legend()
-    for method, group in trials.groupby("method", sort=False):
-        right.hist(1e3 * group["registration_s"].dropna(), bins=50, alpha=0.6, label=method)
-    _style(right, "Registration time per trial", "registration and transfer (ms)", "trials")
-    right.legend()
-    return _save(fig, path)
-
-
-def _gripper_distance(trials: pd.DataFrame, rope_length_m: float, path: Path) -> Path:
-    fig, ax = plt.subplots(figsize=(10, 4.5), constrained_layout=True)
-    for method, group in trials.groupby("method", sort=False):
-        ax.scatter(group["trial_id"], group["max_gripper_distance_m"], s=3, alpha=0.5, label=method)
-    ax.axhline(rope_length_m, color="k", linestyle="--", label=f"rope length ({rope_length_m} m)")
-    _style(ax, "Largest gripper distance along each plan", "trial id", "max gripper distance (m)")
-    ax.legend(markerscale=4)
-    return _save(fig, path)
-
-
-def _trial_figures(
-    trial_id: int, methods: list[str], config: BenchConfig, demo: Demonstration, figures: Path
-) -> list[Path]:
-    replays, snapshots = {}, {}
-    with Scene(config.simulation) as scene:
-        for method in methods:
-            replays[method] = replay(trial_id, method, config, demo, scene)
-            final = replays[method].execution.final_nodes
-            image = snapshot(
-                scene.client, tuple(final.mean(axis=0)), width=480, height=360, distance=0.6
-            )
-            snapshots[method] = save_snapshot(figures / f"final_{method}.png", image)
-    return [
-        _trial_frames(trial_id, demo, replays, figures / "trial.png"),
-        _tangent_graphs(trial_id, demo, replays, figures / "tangent_graphs.png"),
-        *snapshots.values(),
-    ]
-
-
-def _trial_frames(trial_id, demo: Demonstration, replays: dict, path: Path) -> Path:
-    panels = 1 + len(replays)
-    fig, axes = plt.subplots(1, panels, figsize=(5 * panels, 5), constrained_layout=True)
-    _draw_frames(axes[0], demo.nodes, demo.tcp_positions, demo.final_nodes)
-    axes[0].set_title("Training (demonstration)")
-    for ax, (method, run) in zip(axes[1:], replays.items(), strict=True):
-        execution = run.execution
-        _draw_frames(ax, execution.frame_nodes, run.plan.waypoints, execution.final_nodes)
-        ax.plot(*run.observed.observation.points.T, "k:", lw=1, label="observed rope")
-        row = run.row
-        ax.set_title(
-            f"{method}: max gripper distance {row.max_gripper_distance_m:.3f} m"
-            + (", severed" if row.severed else "")
-        )
-    for ax in axes:
-        ax.set_aspect("equal")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.grid(alpha=0.3)
-    axes[1].legend(loc="best", fontsize=8)
-    fig.suptitle(f"Trial {trial_id}: the rope (red) at the frames t = 1..K, gripper path (green)")
-    return _save(fig, path)
-
-
-def _draw_frames(ax, frames: np.ndarray, gripper: np.ndarray, final: np.ndarray) -> None:
-    for k, nodes in enumerate(frames):
-        ax.plot(
-            nodes[:, 0],
-            nodes[:, 1],
-            color="red",
-            alpha=0.25 + 0.75 * k / max(len(frames) - 1, 1),
-            lw=1.5,
-        )
-    ax.plot(final[:, 0], final[:, 1], color="darkred", lw=2.5, label="final rope")
-    ax.plot(gripper[:, 0], gripper[:, 1], "g.-", lw=1.5, label="gripper waypoints")
-
-
-def _tangent_graphs(trial_id, demo: Demonstration, replays: dict, path: Path) -> Path:
-    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
-    first = next(iter(replays.values()))
-    curves = {
-        "training": demo.nodes[0, :, :2],
-        f"test (trial {trial_id})": first.observed.observation.points,
-    }
-    for label, curve in curves.items():
-        left.plot(*_tangent_graph(curve), marker="o", ms=3, label=label)
-    _style(
-        left,
-        "Tangent graphs at the start (Fig. 4)",
-        "arc length / rope length",
-        "tangent direction (deg)",
-    )
-    left.legend()
-    right.plot(*_tangent_graph(demo.final_nodes[:, :2]), marker="o", ms=3, label="training")
-    heading = float(first.row.theta0_deg)
-    for method, run in replays.items():
-        arc, angle = _tangent_graph(run.execution.final_nodes[:, :2])
-        right.plot(arc, angle - heading, marker="o", ms=3, label=method)
-    _style(
-        right,
-        "Tangent graphs of the final shapes",
-        "arc length / rope length",
-        "tangent direction relative to the root's heading (deg)",
-    )
-    right.legend()
-    return _save(fig, path)
-
-
-def _tangent_graph(curve: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    steps = np.diff(curve, axis=0)
-    lengths = np.linalg.norm(steps, axis=1)
-    arc = (np.cumsum(lengths) - lengths / 2) / lengths.sum()
-    return arc, np.degrees(np.unwrap(np.arctan2(steps[:, 1], steps[:, 0])))
-
-
-def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+def _git_commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
 
 
 def _integer(value) -> str:

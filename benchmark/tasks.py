@@ -41,7 +41,11 @@ class Task(Protocol):
 
     def distortion(self, demonstrated: np.ndarray, final: np.ndarray, config: RPMConfig) -> float:
         """How far a trial's final rope (N + 1, 3), in its root's frame, is from the
-        demonstration's final rope (N + 1, 3); 0 for the same shape."""
+        demonstration's final rope (N + 1, 3); 0 for the same shape.
+
+        A task may also define ``paper_distortion(demonstrated, final, config)``, the measure
+        the paper reports; without it, :func:`task_paper_distortion` calls `distortion` with
+        the plain algorithm's settings (:data:`PLAIN_SETTINGS`)."""
 
 
 TASKS: Registry[Task] = Registry("task")
@@ -61,6 +65,22 @@ def planar_distortion(demonstrated: np.ndarray, final: np.ndarray, config: RPMCo
     """Shape distortion on the table: the objective of Eq. (1) registering the demonstrated
     final shape onto the trial's (planar), one rotation start."""
     return shape_distortion(demonstrated[:, :2], final[:, :2], replace(config, rotation_starts=1))
+
+
+# The paper's algorithm as written: no affine regularisation, one rotation start.
+PLAIN_SETTINGS = {"affine_regularization": 0.0, "rotation_starts": 1}
+
+
+def task_paper_distortion(
+    task: Task, demonstrated: np.ndarray, final: np.ndarray, config: RPMConfig
+) -> float:
+    """The paper's measure of a final shape: the task's own `paper_distortion` if it has one,
+    else its `distortion` with the plain algorithm of the paper (Eq. 1, no affine
+    regularisation, one start), the run's schedule otherwise kept."""
+    own = getattr(task, "paper_distortion", None)
+    if own is not None:
+        return own(demonstrated, final, config)
+    return task.distortion(demonstrated, final, replace(config, **PLAIN_SETTINGS))
 
 
 # The straightening teacher never takes the free end farther from the root than this.

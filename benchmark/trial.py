@@ -24,12 +24,19 @@ from tsmrpm_bench.methods import Observation, Plan, make_plans, max_gripper_dist
 from tsmrpm_bench.plugins import load_plugins
 from tsmrpm_bench.sim.execute import Execution, execute
 from tsmrpm_bench.sim.scene import Scene, root_frame
-from tsmrpm_bench.tasks import TASKS
+from tsmrpm_bench.tasks import TASKS, task_paper_distortion
 
 
 @dataclass(frozen=True)
 class TrialRow:
-    """One row of trials.csv: a (trial, method) pair, SI units; None is an empty cell."""
+    """One row of trials.csv: a trial, i.e. a state (a grid point, `trial_id`) planned by one
+    method; SI units; None is an empty cell.
+
+    `distortion_m2` is the task's final-shape measure with the run's registration settings
+    (m^2); `paper_distortion_m2` is the paper's own measure, the objective of Eq. (1) with the
+    plain algorithm (no affine regularisation, one start), on the same root-framed shapes.
+    `overstretched` and `severed` are booleans; `severed_frame` is empty unless it severed.
+    """
 
     trial_id: int
     task: str
@@ -40,11 +47,12 @@ class TrialRow:
     l0_m: float
     theta_c_deg: float
     registration_s: float | None = None
-    distortion: float | None = None
+    distortion_m2: float | None = None
+    paper_distortion_m2: float | None = None
     max_gripper_distance_m: float | None = None
-    overstretched: int | None = None
+    overstretched: bool | None = None
     max_executed_distance_m: float | None = None
-    severed: int | None = None
+    severed: bool | None = None
     severed_frame: int | None = None
     grasp_index: int | None = None
     ik_max_error_m: float | None = None
@@ -174,7 +182,7 @@ def _execute(
     planned = dict(
         registration_s=registration_s,
         max_gripper_distance_m=planned_distance,
-        overstretched=int(rope.is_overstretched(planned_distance)),
+        overstretched=bool(rope.is_overstretched(planned_distance)),
         grasp_index=grasp_index,
     )
     if grasp_index == 0:
@@ -191,21 +199,26 @@ def _execute(
         fixtures=task.fixtures(nodes, config.simulation),
         on_tick=on_tick,
     )
-    status, error, distortion = result.status, result.error, float("nan")
+    status, error = result.status, result.error
+    distortion = paper_distortion = float("nan")
     if status == "ok":
         try:
             final = _to_root_frame(result.final_nodes, state.root_pose)
             distortion = task.distortion(demo.final_nodes, final, config.registration)
+            paper_distortion = task_paper_distortion(
+                task, demo.final_nodes, final, config.registration
+            )
         except Exception as failure:  # noqa: BLE001 - the measurements so far are kept
             status, error = "error", f"shape distortion: {_message(failure)}"
     row = TrialRow(
         **base,
         method=method,
         **planned,
-        distortion=distortion,
+        distortion_m2=distortion,
+        paper_distortion_m2=paper_distortion,
         max_executed_distance_m=result.max_executed_distance_m,
-        severed=int(result.severed),
-        severed_frame=result.severed_frame,
+        severed=bool(result.severed),
+        severed_frame=result.severed_frame if result.severed else None,
         ik_max_error_m=result.ik_max_error_m,
         sim_steps=result.steps,
         status=status,

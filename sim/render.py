@@ -55,6 +55,18 @@ def snapshot(
     return np.reshape(np.asarray(rgba, dtype=np.uint8), (height, width, 4))[:, :, :3]
 
 
+def root_view_target(
+    root_pose: tuple[float, float, float], rope_length_m: float
+) -> tuple[float, float, float]:
+    """A camera target that frames a rope held at `root_pose` (x, y, heading in rad) and the
+    ground it can reach: 40% of its length ahead of the root and 20% to its left, so a view
+    from above at 2.25 rope lengths shows the rope in every pose of the grid the same way."""
+    x, y, heading = root_pose
+    ahead, left = 0.4 * rope_length_m, 0.2 * rope_length_m
+    c, s = np.cos(heading), np.sin(heading)
+    return (x + c * ahead - s * left, y + s * ahead + c * left, 0.0)
+
+
 def save_snapshot(path: str | Path, image: np.ndarray) -> Path:
     """Write an RGB image as PNG; returns the path."""
     path = Path(path)
