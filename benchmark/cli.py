@@ -8,8 +8,6 @@ import sys
 import time
 from pathlib import Path
 
-from tsmrpm_bench.grid import PAPER_GRID
-
 import tsmrpm
 
 DEFAULT_CONFIG = "paper"
@@ -116,7 +114,7 @@ def _report(args: argparse.Namespace) -> int:
     from tsmrpm_bench.report import ReportError, write_report
 
     try:
-        written = write_report(args.out)
+        written = write_report(args.out, partial=args.partial)
     except ReportError as error:
         print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
         return 2
@@ -130,24 +128,31 @@ def _show(args: argparse.Namespace) -> int:
 
     from tsmrpm_bench.config import ConfigError
     from tsmrpm_bench.methods import METHODS
-    from tsmrpm_bench.show import show
+    from tsmrpm_bench.show import gui_unavailable, show
 
+    methods = tuple(m.strip() for m in args.method.split(",") if m.strip())
     try:
         config = _load_config(args.config)
         config.grid.state(args.trial)
-        METHODS.get(args.method)
+        for method in methods:
+            METHODS.get(method)
+        if args.gui and (reason := gui_unavailable()):
+            raise ValueError(reason)
     except (ConfigError, ValueError) as error:
         print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
         return 2
     with tempfile.TemporaryDirectory() as scratch:
         demos = args.demos or Path(scratch)
         try:
-            result = show(config, demos, args.trial, args.method, args.gui, args.gif, args.png)
+            results = show(
+                config, demos, args.trial, methods, args.gui, args.gif, args.png, args.view
+            )
         except (OSError, RuntimeError, ValueError) as error:
             print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
             return 2
-    for key, value in result.row.as_dict().items():
-        print(f"{key:24s} {value}")
+    for result in results:
+        for key, value in result.row.as_dict().items():
+            print(f"{key:24s} {value}")
     for path in (args.gif, args.png):
         if path:
             print(f"wrote {path}")
@@ -170,7 +175,19 @@ def _registration_quality(args: argparse.Namespace) -> int:
     from tsmrpm_bench.diagnostics.registration_quality import measure, summarize
 
     variants = args.variant or ["default", "root-anchored"]
-    rows = measure(PAPER_GRID, variants, every=args.every, workers=args.workers)
+    try:
+        grid = _load_config(args.config).grid
+    except ValueError as error:
+        print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
+        return 2
+    states = len(range(0, len(grid), args.every))
+    print(
+        f"registering {states} of {len(grid)} states (every {args.every}-th by trial id) x "
+        f"{len(variants)} variants",
+        file=sys.stderr,
+        flush=True,
+    )
+    rows = measure(grid, variants, every=args.every, workers=args.workers, progress=_Progress())
     summary = summarize(rows)
     args.out.mkdir(parents=True, exist_ok=True)
     rows.to_csv(args.out / "registrations.csv", index=False)
@@ -184,9 +201,22 @@ def _reachability(args: argparse.Namespace) -> int:
     from tsmrpm_bench.diagnostics.reachability import measure, workspace_coverage
     from tsmrpm_bench.grid import StateGrid
 
-    # TSM-RPM plans relative to the root depend on the rope's shape only (L0, theta_c).
-    grid = PAPER_GRID if args.method == "tps-rpm" else StateGrid((0.0,), (0.0,), (0.0,))
-    rows = measure(grid, args.method, every=args.every)
+    try:
+        config = _load_config(args.config)
+    except ValueError as error:
+        print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
+        return 2
+    grid = config.grid
+    if args.method == "tsm-rpm":
+        # TSM-RPM plans relative to the root depend on the rope's shape only (L0, theta_c).
+        grid = StateGrid((0.0,), (0.0,), (0.0,), l0_m=grid.l0_m, theta_c_deg=grid.theta_c_deg)
+    states = len(range(0, len(grid), args.every))
+    print(
+        f"planning {states} of {len(grid)} states (every {args.every}-th by trial id)",
+        file=sys.stderr,
+        flush=True,
+    )
+    rows = measure(grid, args.method, every=args.every, progress=_Progress())
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"reachability-{args.method}.csv"
     rows.to_csv(path, index=False)
@@ -218,10 +248,17 @@ def _perf(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tsmrpm-bench",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         description="Benchmark of TPS-RPM and TSM-RPM trajectory transfer on a rope.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {tsmrpm.__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
+    add_parser = commands.add_parser
+
+    def with_defaults(*args, **kwargs):
+        return add_parser(*args, formatter_class=argparse.ArgumentDefaultsHelpFormatter, **kwargs)
+
+    commands.add_parser = with_defaults  # every subcommand's --help shows its defaults
 
     run = commands.add_parser(
         "run",
@@ -256,6 +293,11 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     report.add_argument("out", type=Path, help="the run's output folder")
+    report.add_argument(
+        "--partial",
+        action="store_true",
+        help="report an unfinished run's rows so far (rows.csv), marked partial",
+    )
     report.set_defaults(handler=_report)
 
     show = commands.add_parser(
@@ -267,7 +309,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--config", default=DEFAULT_CONFIG, help="a TOML file, or a shipped config's name"
     )
     show.add_argument("--trial", type=int, required=True, help="trial id")
-    show.add_argument("--method", default="tsm-rpm", help="a method's name (default tsm-rpm)")
+    show.add_argument(
+        "--method",
+        default="tsm-rpm",
+        help="a method's name, or several separated by commas (shown side by side)",
+    )
+    show.add_argument(
+        "--view", choices=["top", "perspective"], default="perspective", help="camera"
+    )
     show.add_argument("--gui", action="store_true", help="in the PyBullet GUI (needs a display)")
     show.add_argument("--gif", type=Path, help="write an animated GIF (TinyRenderer)")
     show.add_argument("--png", type=Path, help="write a strip of frames as PNG")
@@ -298,9 +347,17 @@ def build_parser() -> argparse.ArgumentParser:
             "paper's grid and count the registrations that keep the rope's ends and order."
         ),
     )
-    quality.add_argument("--out", type=Path, default=Path("results/registration-quality"))
     quality.add_argument(
-        "--every", type=_positive, default=1, help="use every N-th state (1: all 7350)"
+        "--config", default=DEFAULT_CONFIG, help="a TOML file or shipped config: its grid"
+    )
+    quality.add_argument(
+        "--out", type=Path, default=Path("results/registration-quality"), help="output folder"
+    )
+    quality.add_argument(
+        "--every",
+        type=_positive,
+        default=1,
+        help="use the states whose trial id is a multiple of N (1: every state of the grid)",
     )
     quality.add_argument(
         "--workers", type=_positive, default=os.cpu_count() or 1, help="worker processes"
@@ -323,8 +380,18 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     reach.add_argument("--method", choices=["tps-rpm", "tsm-rpm"], default="tsm-rpm")
-    reach.add_argument("--every", type=_positive, default=1, help="use every N-th state")
-    reach.add_argument("--out", type=Path, default=Path("results/reachability"))
+    reach.add_argument(
+        "--config", default=DEFAULT_CONFIG, help="a TOML file or shipped config: its grid"
+    )
+    reach.add_argument(
+        "--every",
+        type=_positive,
+        default=1,
+        help="use the states whose trial id is a multiple of N (TSM-RPM: of the rope shapes)",
+    )
+    reach.add_argument(
+        "--out", type=Path, default=Path("results/reachability"), help="output folder"
+    )
     reach.set_defaults(handler=_reachability)
 
     perf = commands.add_parser(
@@ -351,8 +418,30 @@ def _positive(text: str) -> int:
     return value
 
 
+def _import_pybullet_quietly() -> None:
+    """Import pybullet with its build-time banner sent to stderr, so that stdout holds only
+    what the commands print."""
+    if "pybullet" in sys.modules:
+        return
+    import ctypes
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        import pybullet  # noqa: F401
+
+        ctypes.CDLL(None).fflush(None)
+    except (ImportError, OSError, AttributeError):
+        pass
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _import_pybullet_quietly()
     return args.handler(args)
 
 

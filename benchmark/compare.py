@@ -6,8 +6,8 @@ folder written in an older row format compares with a new one. Every column both
 but the timing ones (`trial.TIMING_COLUMNS`) is compared as the CSV holds it, so
 "identical" means identical to the last digit; a column only one run has is listed as added
 or removed, not counted as a difference. The figures are paired over the trials both runs
-have: per method the mean difference (B - A) of registration time, distortion (trials ok in both), overstretch and
-severing, with a 95% interval (normal approximation, 1.96 standard errors).
+have: per method the mean difference (B - A) of registration time, distortion (trials ok in
+both), overstretch and severing, with a 95% interval (normal approximation, 1.96 standard errors).
 """
 
 from __future__ import annotations

@@ -7,6 +7,8 @@ so a waypoint's reachability depends only on where it lies relative to the root.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pandas as pd
 from tsmrpm_bench.grid import TRAINING_STATE, RopeState, StateGrid, straightening_demo
@@ -33,15 +35,21 @@ def plan_waypoints(state: RopeState, method: str, demo: np.ndarray) -> np.ndarra
 
 
 def measure(
-    grid: StateGrid, method: str, every: int = 1, config: SimConfig = SimConfig()
+    grid: StateGrid,
+    method: str,
+    every: int = 1,
+    config: SimConfig = SimConfig(),
+    progress: Callable[[int, int], None] | None = None,
 ) -> pd.DataFrame:
-    """One row per waypoint of every `every`-th state's plan: reachable or not, IK error."""
+    """One row per waypoint of the plan of each state whose trial id is a multiple of
+    `every`: reachable or not, IK error; `progress(done, total)` after each state."""
     demo = straightening_demo()
     rows = []
     with Scene(config) as scene:
         scene.build(TRAINING_STATE.nodes(), (0.0, 0.0, 0.0))
         arm = scene.free_arm
-        for trial_id in range(0, len(grid), every):
+        trial_ids = range(0, len(grid), every)
+        for done, trial_id in enumerate(trial_ids, start=1):
             state = grid.state(trial_id)
             pose = state.root_pose
             origin, rotation = root_frame(pose)
@@ -60,6 +68,8 @@ def measure(
                         "reachable": solution.error_m <= config.ik_tolerance_m,
                     }
                 )
+            if progress is not None:
+                progress(done, len(trial_ids))
     return pd.DataFrame(rows)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 
@@ -66,8 +67,10 @@ def measure(
     variants: list[str],
     every: int = 1,
     workers: int = 1,
+    progress: Callable[[int, int], None] | None = None,
 ) -> pd.DataFrame:
-    """Rows for every `every`-th state of `grid` and each variant, in trial_id order.
+    """Rows for the states of `grid` whose trial id is a multiple of `every`, and each
+    variant, in trial_id order; `progress(done, total)` is called as registrations finish.
 
     The rows do not depend on `workers`: each state is registered independently.
     """
@@ -80,12 +83,21 @@ def measure(
         for variant in variants
         for start in range(0, len(trial_ids), 64)
     ]
+    total = len(trial_ids) * len(variants)
+    rows: list[dict] = []
+
+    def collect(results) -> None:
+        for chunk in results:
+            rows.extend(chunk)
+            if progress is not None:
+                progress(len(rows), total)
+
     if workers > 1:
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(workers, mp_context=context) as pool:
-            rows = [row for chunk in pool.map(_evaluate_chunk, chunks) for row in chunk]
+            collect(pool.map(_evaluate_chunk, chunks))
     else:
-        rows = [row for chunk in map(_evaluate_chunk, chunks) for row in chunk]
+        collect(map(_evaluate_chunk, chunks))
     return pd.DataFrame(rows)
 
 

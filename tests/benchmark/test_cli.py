@@ -48,3 +48,31 @@ def test_perf_prints_medians_with_their_baselines(capsys):
         "wall_s_per_simulated_s",
     ):
         assert name in out
+
+
+def test_help_shows_defaults_and_the_sampling_of_every(capsys):
+    with pytest.raises(SystemExit):
+        main(["reachability", "--help"])
+    out = capsys.readouterr().out
+    assert "(default: tsm-rpm)" in out and "multiple of N" in out and "--config" in out
+
+
+def test_show_gui_without_a_display_says_why(monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["show", "--config", "smoke", "--trial", "11", "--gui"]) == 2
+    err = capsys.readouterr().err
+    assert "needs a display" in err and "DISPLAY" in err and "--gif" in err
+
+
+def test_the_pybullet_banner_stays_off_stdout():
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        [sys.executable, "-m", "tsmrpm_bench.cli", "compare", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0 and "pybullet build time" not in result.stdout

@@ -129,7 +129,7 @@ def test_a_task_from_a_plugin_runs_one_trial(tmp_path):
 
     assert outcome.row.task == "straighten-beside-post" and outcome.row.status == "ok"
     final = outcome.execution.final_nodes
-    assert 0 <= outcome.row.distortion < 0.40
+    assert 0 <= outcome.row.distortion_m2 < 0.40
     assert task.fixtures(demo.nodes[0, :, :2], bench.simulation)[0].radius_m == 0.015
     assert final.shape == (21, 3)
 

@@ -17,8 +17,7 @@ FIGURES = (
     "gripper_distance.png",
     "trial.png",
     "tangent_graphs.png",
-    "final_tps-rpm.png",
-    "final_tsm-rpm.png",
+    "final_shapes.png",
 )
 
 
@@ -46,23 +45,69 @@ def test_report_writes_every_file(report):
     text = (report / "report.md").read_text()
     for name in FIGURES:
         assert f"figures/{name}" in text
-    assert "tsm-rpm: 0 of 24 trials overstretched" in text
+    assert "TSM-RPM (tsm-rpm): 0 of 24 trials overstretched" in text
+    assert (report / "README.md").read_text().count("`paper_distortion_m2`") >= 1
+    assert not list(report.glob(".report-*"))  # the scratch folder is gone
+
+
+def test_report_carries_its_provenance(report):
+    import json
+
+    info = json.loads((report / "run.json").read_text())
+    table = pd.read_csv(report / "table1.csv")
+    assert (table["run_commit"] == info["git_commit"]).all()
+    assert (table["config"] == "smoke").all() and (table["states"] == 24).all()
+    for name in ("table1.md", "report.md"):
+        text = (report / name).read_text()
+        assert info["git_commit"][:10] in text and "config smoke" in text
+        assert info["first_started"] in text and "2 workers" in text
+
+
+def test_table1_gives_rates_with_wilson_intervals_and_says_it_is_a_subset(report):
+    markdown = (report / "table1.md").read_text()
+    assert "54.0% [52.8, 55.1] (3968/7350)" in markdown  # the paper's TPS-RPM row
+    assert "0.0% [0.0, 13.8] (0/24)" in markdown  # TSM-RPM never overstretches
+    assert "| TPS-RPM | this run | 24 of 7350 |" in markdown
+    assert "subset (24 of 7350" in markdown and "one standard deviation" in markdown
+    assert "1e-5 m²" in markdown and "paper's measure" in markdown
+
+
+def test_wilson_interval_matches_its_closed_form():
+    from tsmrpm_bench.report import wilson_interval
+
+    low, high = wilson_interval(4025, 7350)
+    assert (round(100 * low, 1), round(100 * high, 1)) == (53.6, 55.9)
+    assert wilson_interval(0, 24)[0] == 0.0 and wilson_interval(24, 24)[1] == 1.0
+
+
+def test_parameters_table_joins_on_method(report):
+    parameters = pd.read_csv(report / "parameters.csv")
+    trials = pd.read_csv(report / "trials.csv")
+    joined = trials.merge(parameters, on="method", validate="many_to_one")
+    assert len(joined) == len(trials) and (joined["noise_std_m"] == 0.0).all()
+    assert "known_length=True" in parameters.set_index("method").loc["tsm-rpm", "method_settings"]
 
 
 def test_table1_numbers_equal_a_recomputation_from_trials_csv(report):
     trials = pd.read_csv(report / "trials.csv")
+    assert trials["overstretched"].dtype == bool and trials["severed"].dtype == bool
     table = pd.read_csv(report / "table1.csv")
     ours = table[table["source"] == "this run"].set_index("method")
     for method, group in trials.groupby("method"):
         row, ok = ours.loc[method], group[group["status"] == "ok"]
+        times = 1e3 * group["registration_s"]
         assert row["n"] == len(group)
-        assert row["registration_ms_mean"] == pytest.approx(1e3 * group["registration_s"].mean())
-        assert row["registration_ms_std"] == pytest.approx(1e3 * group["registration_s"].std())
-        assert row["distortion_mean"] == pytest.approx(ok["distortion"].mean())
-        assert row["distortion_std"] == pytest.approx(ok["distortion"].std())
+        assert row["registration_ms_mean"] == pytest.approx(times.mean())
+        assert row["registration_ms_std"] == pytest.approx(times.std())
+        assert row["registration_ms_median"] == pytest.approx(times.median())
+        assert row["registration_ms_q3"] == pytest.approx(times.quantile(0.75))
+        for column in ("distortion_m2", "paper_distortion_m2"):
+            assert row[f"{column}_mean"] == pytest.approx(ok[column].mean())
+            assert row[f"{column}_std"] == pytest.approx(ok[column].std())
         assert row["overstretched"] == group["overstretched"].sum()
+        assert row["overstretched_rate"] == pytest.approx(group["overstretched"].mean())
         assert row["severed"] == group["severed"].sum()
-        assert row["status_ok"] == len(ok)
+        assert row["status_ok"] == row["ok"] == len(ok)
     paper = table[table["source"] == "paper"].set_index("method")
     assert paper.loc["tps-rpm", "overstretched"] == PAPER_TABLE["tps-rpm"]["overstretched"]
     assert paper.loc["tsm-rpm", "n"] == 7350
@@ -84,7 +129,7 @@ def test_report_on_a_run_with_failed_trials_counts_them(smoke_run, tmp_path):
     failed = trials.index[:5]
     trials.loc[failed, "status"] = "sim_error"
     trials.loc[failed, "error"] = "rope state is not finite"
-    trials.loc[failed, ["distortion", "registration_s"]] = np.nan
+    trials.loc[failed, ["distortion_m2", "registration_s"]] = np.nan
     trials.to_csv(out / "trials.csv", index=False)
 
     assert main(["report", str(out)]) == 0
@@ -116,7 +161,7 @@ def test_show_writes_a_gif_and_a_png_and_prints_the_row(smoke_run, tmp_path, cap
     trials = pd.read_csv(smoke_run[0] / "trials.csv")
     row = trials[(trials["trial_id"] == 11) & (trials["method"] == "tsm-rpm")].iloc[0]
     assert f"max_gripper_distance_m   {float(row['max_gripper_distance_m'])!r}" in out
-    assert f"distortion               {float(row['distortion'])!r}" in out
+    assert f"distortion_m2            {float(row['distortion_m2'])!r}" in out
 
 
 def test_show_refuses_a_trial_outside_the_grid(capsys):

@@ -94,13 +94,13 @@ def test_tsm_rpm_never_overstretches_and_tps_rpm_sometimes_does(smoke_run):
     tsm = [row for row in rows if row["method"] == "tsm-rpm"]
 
     for row in rows:
-        assert int(row["overstretched"]) == int(
-            float(row["max_gripper_distance_m"]) > ROPE_LENGTH_M
-        ), key(row)
-    assert all(int(row["overstretched"]) == 0 for row in tsm)
+        assert row["overstretched"] == str(float(row["max_gripper_distance_m"]) > ROPE_LENGTH_M), (
+            key(row)
+        )
+    assert all(row["overstretched"] == "False" for row in tsm)
     assert all(float(row["max_gripper_distance_m"]) <= ROPE_LENGTH_M for row in tsm)
-    assert all(int(row["severed"]) == 0 for row in tsm)
-    overstretched = sum(int(row["overstretched"]) for row in tps)
+    assert all(row["severed"] == "False" for row in tsm)
+    overstretched = sum(row["overstretched"] == "True" for row in tps)
     assert 0 < overstretched < len(tps)
 
 
@@ -108,16 +108,18 @@ def test_smoke_measurements_are_in_range(smoke_run):
     out, _ = smoke_run
 
     for row in read_csv(out / "trials.csv")[1]:
-        distortion = float(row["distortion"])
-        assert math.isfinite(distortion) and distortion >= 0, key(row)
+        for column in ("distortion_m2", "paper_distortion_m2"):
+            distortion = float(row[column])
+            assert math.isfinite(distortion) and distortion >= 0, key(row)
         assert 0 < float(row["registration_s"]) < 60, key(row)
         assert 0 < float(row["wall_s"]) < 600, key(row)
         assert 1 <= int(row["grasp_index"]) <= 20, key(row)
         assert int(row["sim_steps"]) > 0, key(row)
         assert float(row["max_executed_distance_m"]) > 0, key(row)
         assert 0 <= float(row["ik_max_error_m"]) <= 1e-3, key(row)
-        severed, frame = int(row["severed"]), int(row["severed_frame"])
-        assert (severed == 1) == (frame >= 0), key(row)
+        severed, frame = row["severed"], row["severed_frame"]
+        assert severed in ("True", "False"), key(row)
+        assert (severed == "True") == (frame != "" and int(frame) >= 0), key(row)
 
 
 def test_rows_csv_holds_each_row_once(smoke_run):
@@ -304,10 +306,10 @@ def test_trials_that_raise_become_error_rows_and_a_root_grasp_is_not_executed(
     assert planning_error["status"] == "error"
     assert planning_error["error"].startswith("ValueError: ")
     assert "at least 2 points" in planning_error["error"]
-    assert planning_error["distortion"] == planning_error["grasp_index"] == ""
+    assert planning_error["distortion_m2"] == planning_error["grasp_index"] == ""
     assert root_grasp["status"] == "unplannable" and "grasps the root" in root_grasp["error"]
     assert root_grasp["grasp_index"] == "0" and root_grasp["sim_steps"] == ""
-    assert root_grasp["overstretched"] in ("0", "1") and root_grasp["distortion"] == ""
+    assert root_grasp["overstretched"] in ("False", "True") and root_grasp["distortion_m2"] == ""
     for row in rows:
         assert [float(row[c]) for c in STATE_COLUMNS] == [getattr(state, c) for c in STATE_COLUMNS]
         assert float(row["wall_s"]) >= 0

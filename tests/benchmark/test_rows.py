@@ -1,0 +1,68 @@
+"""Old run folders read in the current row format, and compare says what changed."""
+
+import csv
+import shutil
+
+from tsmrpm_bench.cli import main
+from tsmrpm_bench.rows import read_rows, trials_frame
+
+OLD_RENAMES = {"distortion_m2": "distortion"}
+
+
+def write_old_format(new_folder, old_folder):
+    """The rows of `new_folder` as the format before booleans and units wrote them."""
+    old_folder.mkdir()
+    columns, rows = read_rows(new_folder)
+    old_columns = [OLD_RENAMES.get(c, c) for c in columns if c != "paper_distortion_m2"]
+    with (old_folder / "trials.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=old_columns)
+        writer.writeheader()
+        for row in rows:
+            old = {OLD_RENAMES.get(k, k): v for k, v in row.items() if k != "paper_distortion_m2"}
+            for column in ("overstretched", "severed"):
+                old[column] = {"True": "1", "False": "0"}.get(old[column], old[column])
+            old["severed_frame"] = old["severed_frame"] or "-1"
+            writer.writerow(old)
+
+
+def test_an_old_folder_reads_as_the_current_format(smoke_run, tmp_path):
+    write_old_format(smoke_run[0], tmp_path / "old")
+    old, new = trials_frame(tmp_path / "old"), trials_frame(smoke_run[0])
+    assert old["overstretched"].dtype == "boolean" and old["severed_frame"].dtype == "Int64"
+    assert (old["overstretched"] == new["overstretched"]).all()
+    assert old["severed_frame"].isna().equals(~new["severed"].astype(bool))
+    assert old["distortion_m2"].tolist() == new["distortion_m2"].tolist()
+    assert "paper_distortion_m2" not in old
+
+
+def test_compare_an_old_folder_with_a_new_one_is_identical_but_for_added_columns(
+    smoke_run, tmp_path, capsys
+):
+    write_old_format(smoke_run[0], tmp_path / "old")
+
+    assert main(["compare", str(tmp_path / "old"), str(smoke_run[0])]) == 0
+
+    out = capsys.readouterr().out
+    assert "rows identical apart from the timing columns" in out
+    assert "columns added in B (not compared): paper_distortion_m2" in out
+
+
+def test_report_on_an_unfinished_run_gives_the_resume_command(smoke_run, tmp_path, capsys):
+    import json
+
+    out = tmp_path / "out"
+    shutil.copytree(smoke_run[0], out)
+    (out / "trials.csv").unlink()
+    info = json.loads((out / "run.json").read_text())
+    del info["finished"]
+    (out / "run.json").write_text(json.dumps(info))
+
+    assert main(["report", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "unfinished run (24 of 24 states done" in err
+    assert f"tsmrpm-bench run --config smoke --out {out} --resume" in err
+    assert not (out / "table1.md").exists() and not list(out.glob(".report-*"))
+
+    assert main(["report", "--partial", str(out)]) == 0
+    assert "PARTIAL" in (out / "table1.md").read_text()
+    assert (out / "report.md").read_text().startswith("# Benchmark report (partial)")
