@@ -379,7 +379,9 @@ def build_parser() -> argparse.ArgumentParser:
             "plans are checked on the 42 rope shapes, which fix them relative to the root)."
         ),
     )
-    reach.add_argument("--method", choices=["tps-rpm", "tsm-rpm"], default="tsm-rpm")
+    reach.add_argument(
+        "--method", choices=["tps-rpm", "tsm-rpm"], default="tsm-rpm", help="whose plans"
+    )
     reach.add_argument(
         "--config", default=DEFAULT_CONFIG, help="a TOML file or shipped config: its grid"
     )

@@ -119,7 +119,7 @@ def test_overstretch_counts_are_plain_integers(report):
     column = header.index("overstretched")
     assert all(line.split(",")[column].isdigit() for line in lines[1:])
     markdown = (report / "table1.md").read_text()
-    assert "| 3968 |" in markdown and "3968.0" not in markdown
+    assert "(3968/7350)" in markdown and "3968.0" not in markdown
 
 
 def test_report_on_a_run_with_failed_trials_counts_them(smoke_run, tmp_path):
