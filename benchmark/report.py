@@ -539,7 +539,10 @@ Folders written before the booleans and units were spelled out read the same
 def _run_config(out: Path, info: dict) -> tuple[BenchConfig | None, Demonstration | None]:
     if not info:
         return None, None
-    config = BenchConfig.from_dict(info["config"])
+    try:
+        config = BenchConfig.from_dict(info["config"])
+    except (TypeError, KeyError, ValueError):  # a config of an older version of the harness
+        return None, None
     try:
         load_plugins(config.plugins)
     except PluginError as error:
