@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 
@@ -18,6 +19,7 @@ _LOG_FLOOR = -700.0
 _TIE = 1e-6
 # Guards the normalisations against a row or column left empty by `fixed_pairs`.
 _TINY = 1e-300
+BACKENDS = ("auto", "compiled", "numpy")
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,12 @@ class RPMConfig:
     normalized_radius : float
         The RMS radius used when `normalize` is True; the default is that of the paper's 40 cm
         L-shaped rope in metres, so the same schedule serves clouds of any unit.
+    backend : {"auto", "compiled", "numpy"}
+        How the annealing runs; the result is the same up to rounding (about 1e-13). "numpy" is
+        the reference implementation in this module. "compiled" is the same algorithm compiled
+        by numba (:mod:`tsmrpm._compiled`), 10-40 times faster on ropes of tens of points; it
+        raises ImportError without numba. "auto" takes "compiled" when numba imports, else
+        "numpy".
     """
 
     T0: float = 0.05
@@ -79,6 +87,7 @@ class RPMConfig:
     rotation_starts: int = 4
     normalize: bool = False
     normalized_radius: float = 0.1
+    backend: str = "auto"
 
     def __post_init__(self):
         check_config_fields(
@@ -96,6 +105,8 @@ class RPMConfig:
             )
         if not isinstance(self.normalize, bool):
             raise ValueError(f"RPMConfig.normalize must be a bool, got {self.normalize!r}.")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"RPMConfig.backend must be one of {BACKENDS}, got {self.backend!r}.")
 
     @property
     def n_steps(self) -> int:
@@ -273,7 +284,9 @@ def _anneal(
 ) -> list[_Annealed]:
     """Anneal from every initial transform. The starts run in lock-step (one batched
     correspondence update per step), with the same result as running them one by one."""
-    basis = TPSBasis.of(x)
+    basis = _basis_of(x)
+    if _use_compiled(config.backend):
+        return _anneal_compiled(x, y, initials, config, pairs, basis)
     transforms = list(initials)
     warped = np.stack([transform(x) for transform in transforms])
     temperatures, lambdas = config.schedule()
@@ -297,6 +310,101 @@ def _anneal(
         _objective(transform, match, points, y, temperatures[-1], lambdas[-1], n_iter)
         for transform, match, points in zip(transforms, matches, warped, strict=True)
     ]
+
+
+def _use_compiled(backend: str) -> bool:
+    if backend == "numpy":
+        return False
+    if backend == "compiled":
+        compiled_kernels()  # raises ImportError without numba
+        return True
+    return compiled_kernels(required=False) is not None
+
+
+@functools.cache
+def _load_compiled():
+    try:
+        from tsmrpm import _compiled
+    except ImportError as error:
+        return error
+    return _compiled
+
+
+def compiled_kernels(required: bool = True):
+    """The compiled module :mod:`tsmrpm._compiled` (numba imported on first call), or None
+    (`required` False) / ImportError (`required` True) when numba is not installed."""
+    loaded = _load_compiled()
+    if isinstance(loaded, ImportError):
+        if required:
+            raise ImportError(
+                "RPMConfig(backend='compiled') needs numba: pip install numba, or use "
+                "backend='numpy'."
+            ) from loaded
+        return None
+    return loaded
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_basis(shape: tuple[int, int], data: bytes) -> TPSBasis:
+    return TPSBasis.of(np.frombuffer(data).reshape(shape))
+
+
+def _basis_of(x: np.ndarray) -> TPSBasis:
+    """TPSBasis.of(x), kept for the last few sources: registering one source against many
+    targets sets it up once."""
+    x = np.ascontiguousarray(x, dtype=float)
+    return _cached_basis(x.shape, x.tobytes())
+
+
+def _anneal_compiled(
+    x: np.ndarray,
+    y: np.ndarray,
+    initials: list[TPS],
+    config: RPMConfig,
+    pairs: np.ndarray,
+    basis: TPSBasis,
+) -> list[_Annealed]:
+    """_anneal through the compiled kernel: the same steps, one call."""
+    temperatures, lambdas = config.schedule()
+    norm = basis.normalisation
+    u = (basis.source - norm.shift) / norm.scale
+    weights, linears, translations, warped, matches = compiled_kernels().anneal(
+        np.ascontiguousarray(x),
+        np.ascontiguousarray(y),
+        np.stack([t.linear for t in initials]).astype(float),
+        np.stack([t.translation for t in initials]).astype(float),
+        temperatures,
+        lambdas,
+        config.inner_iterations,
+        float(config.outlier_distance),
+        config.sinkhorn_iterations,
+        float(config.sinkhorn_tol),
+        float(config.affine_regularization),
+        np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2),
+        norm.shift,
+        float(norm.scale),
+        2 if x.shape[1] == 2 else 1,
+        u,
+        basis.kernel_matrix,
+        np.ascontiguousarray(basis.null_space),
+        np.ascontiguousarray(basis.bending_root),
+        np.ascontiguousarray(basis.design),
+    )
+    n_iter = len(temperatures) * config.inner_iterations
+    results = []
+    for k in range(len(initials)):
+        transform = TPS(
+            centers=u,
+            weights=weights[k],
+            linear=linears[k],
+            translation=translations[k],
+            shift=norm.shift,
+            scale=norm.scale,
+        )
+        results.append(
+            _objective(transform, matches[k], warped[k], y, temperatures[-1], lambdas[-1], n_iter)
+        )
+    return results
 
 
 def _soft_correspondence(
