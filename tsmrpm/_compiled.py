@@ -123,42 +123,45 @@ def _nearest_rotation(matrix):
 
 @njit(cache=True)
 def _cholesky(gram):
-    """In-place lower Cholesky factor; False if a pivot is not safely positive."""
+    """In place, the upper factor U (U^T U = gram) in the upper triangle; False if a pivot is
+    not safely positive. Row-oriented updates: no loop waits on the sum of the one before."""
     p = gram.shape[0]
     largest = 0.0
     for k in range(p):
         largest = max(largest, gram[k, k])
     for k in range(p):
         pivot = gram[k, k]
-        for s in range(k):
-            pivot -= gram[k, s] * gram[k, s]
         if not pivot > _PIVOT_RATIO * largest:
             return False
         pivot = np.sqrt(pivot)
         gram[k, k] = pivot
+        for j in range(k + 1, p):
+            gram[k, j] /= pivot
         for i in range(k + 1, p):
-            value = gram[i, k]
-            for s in range(k):
-                value -= gram[i, s] * gram[k, s]
-            gram[i, k] = value / pivot
+            factor = gram[k, i]
+            for j in range(i, p):
+                gram[i, j] -= factor * gram[k, j]
     return True
 
 
 @njit(cache=True)
 def _cholesky_solve(factor, rhs):
-    """Solve L L^T x = rhs (p, d) in place."""
+    """Solve U^T U x = rhs (p, d) in place, U the upper factor of :func:`_cholesky`."""
     p, d = rhs.shape
-    for c in range(d):
-        for i in range(p):
-            value = rhs[i, c]
-            for s in range(i):
-                value -= factor[i, s] * rhs[s, c]
-            rhs[i, c] = value / factor[i, i]
-        for i in range(p - 1, -1, -1):
-            value = rhs[i, c]
-            for s in range(i + 1, p):
-                value -= factor[s, i] * rhs[s, c]
-            rhs[i, c] = value / factor[i, i]
+    for s in range(p):
+        for c in range(d):
+            rhs[s, c] /= factor[s, s]
+        for i in range(s + 1, p):
+            coefficient = factor[s, i]
+            for c in range(d):
+                rhs[i, c] -= coefficient * rhs[s, c]
+    for i in range(p - 1, -1, -1):
+        for c in range(d):
+            rhs[i, c] /= factor[i, i]
+        for s in range(i):
+            coefficient = factor[s, i]
+            for c in range(d):
+                rhs[s, c] -= coefficient * rhs[i, c]
 
 
 @njit(cache=True)
@@ -168,22 +171,10 @@ def _gradient(design, weights, residual_rhs, bending, lam, alpha, pull, solution
     n_points, p = design.shape
     dim = residual_rhs.shape[1]
     n_gamma = bending.shape[0]
-    out[:] = 0.0
-    for i in range(n_points):
-        for c in range(dim):
-            value = residual_rhs[i, c]
-            for a in range(p):
-                value -= design[i, a] * solution[a, c]
-            value *= weights[i]
-            for a in range(p):
-                out[a, c] += design[i, a] * value
-    if lam > 0:
-        for a in range(n_gamma):
-            for c in range(dim):
-                value = 0.0
-                for b in range(n_gamma):
-                    value += bending[a, b] * solution[b, c]
-                out[a, c] -= lam * value
+    residual = (residual_rhs - design @ solution) * weights[:, None]
+    out[:] = design.T @ residual
+    if lam > 0 and n_gamma > 0:
+        out[:n_gamma] -= lam * (bending @ solution[:n_gamma])
     if alpha > 0:
         for a in range(dim):
             for c in range(dim):
@@ -196,19 +187,12 @@ def _fit(design, bending, bending_root, weights, residual_rhs, lam, alpha, pull)
     n_points, p = design.shape
     dim = residual_rhs.shape[1]
     n_gamma = bending.shape[0]
-    gram = np.zeros((p, p))
-    rhs = np.zeros((p, dim))
-    for i in range(n_points):
-        w = weights[i]
-        for a in range(p):
-            wa = w * design[i, a]
-            for b in range(p):
-                gram[a, b] += wa * design[i, b]
-            for c in range(dim):
-                rhs[a, c] += wa * residual_rhs[i, c]
+    weighted = design * weights[:, None]
+    gram = weighted.T @ design
+    rhs = weighted.T @ residual_rhs
     if lam > 0:
         for a in range(n_gamma):
-            for b in range(n_gamma):
+            for b in range(a, n_gamma):
                 gram[a, b] += lam * bending[a, b]
     if alpha > 0:
         for a in range(dim):
