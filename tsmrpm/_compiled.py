@@ -121,89 +121,118 @@ def _nearest_rotation(matrix):
     return left @ right
 
 
-@njit(cache=True)
-def _cholesky(gram):
-    """In place, the upper factor U (U^T U = gram) in the upper triangle; False if a pivot is
-    not safely positive. Row-oriented updates: no loop waits on the sum of the one before."""
+# The solve's sums may be reassociated (vectorised, summed in another order: rounding only);
+# nothing is assumed about NaN or infinity.
+_REASSOCIATE = {"reassoc", "contract"}
+
+
+@njit(cache=True, fastmath=_REASSOCIATE)
+def _dot(a, b):
+    total = 0.0
+    for k in range(a.shape[0]):
+        total += a[k] * b[k]
+    return total
+
+
+@njit(cache=True, fastmath=_REASSOCIATE)
+def _weighted_dot(a, weights, b):
+    total = 0.0
+    for k in range(a.shape[0]):
+        total += a[k] * weights[k] * b[k]
+    return total
+
+
+@njit(cache=True, fastmath=_REASSOCIATE)
+def _cholesky(gram, lower, upper):
+    """lower @ lower.T = gram (and upper = lower.T); False if a pivot is not safely positive."""
     p = gram.shape[0]
     largest = 0.0
     for k in range(p):
         largest = max(largest, gram[k, k])
     for k in range(p):
-        pivot = gram[k, k]
+        pivot = gram[k, k] - _dot(lower[k, :k], lower[k, :k])
         if not pivot > _PIVOT_RATIO * largest:
             return False
         pivot = np.sqrt(pivot)
-        gram[k, k] = pivot
-        for j in range(k + 1, p):
-            gram[k, j] /= pivot
+        lower[k, k] = pivot
+        upper[k, k] = pivot
         for i in range(k + 1, p):
-            factor = gram[k, i]
-            for j in range(i, p):
-                gram[i, j] -= factor * gram[k, j]
+            value = (gram[i, k] - _dot(lower[i, :k], lower[k, :k])) / pivot
+            lower[i, k] = value
+            upper[k, i] = value
     return True
 
 
-@njit(cache=True)
-def _cholesky_solve(factor, rhs):
-    """Solve U^T U x = rhs (p, d) in place, U the upper factor of :func:`_cholesky`."""
-    p, d = rhs.shape
-    for s in range(p):
-        for c in range(d):
-            rhs[s, c] /= factor[s, s]
-        for i in range(s + 1, p):
-            coefficient = factor[s, i]
-            for c in range(d):
-                rhs[i, c] -= coefficient * rhs[s, c]
-    for i in range(p - 1, -1, -1):
-        for c in range(d):
-            rhs[i, c] /= factor[i, i]
-        for s in range(i):
-            coefficient = factor[s, i]
-            for c in range(d):
-                rhs[s, c] -= coefficient * rhs[i, c]
+@njit(cache=True, fastmath=_REASSOCIATE)
+def _cholesky_solve(lower, upper, rhs):
+    """Solve lower @ upper @ x = rhs in place, one right-hand side per row of rhs (d, p)."""
+    d, p = rhs.shape
+    for c in range(d):
+        x = rhs[c]
+        for i in range(p):
+            x[i] = (x[i] - _dot(lower[i, :i], x[:i])) / lower[i, i]
+        for i in range(p - 1, -1, -1):
+            x[i] = (x[i] - _dot(upper[i, i + 1 :], x[i + 1 :])) / upper[i, i]
 
 
-@njit(cache=True)
-def _gradient(design, weights, residual_rhs, bending, lam, alpha, pull, solution, out):
-    """Minus the gradient of Eq. (6)'s objective at `solution` (the normal-equation residual),
-    computed from the unsquared data residual."""
-    n_points, p = design.shape
-    dim = residual_rhs.shape[1]
+@njit(cache=True, fastmath=_REASSOCIATE)
+def _normal_residual(design, design_t, weights, data, bending, lam, alpha, pull, solution):
+    """Minus the gradient of Eq. (6)'s objective at `solution` (d, p), from the unsquared
+    data residual; the same layout as `solution`."""
+    n_points = design.shape[0]
+    dim, p = solution.shape
     n_gamma = bending.shape[0]
-    residual = (residual_rhs - design @ solution) * weights[:, None]
-    out[:] = design.T @ residual
-    if lam > 0 and n_gamma > 0:
-        out[:n_gamma] -= lam * (bending @ solution[:n_gamma])
-    if alpha > 0:
-        for a in range(dim):
-            for c in range(dim):
-                out[n_gamma + 1 + a, c] += alpha * (pull[a, c] - solution[n_gamma + 1 + a, c])
+    residual = np.empty((dim, n_points))
+    out = np.empty((dim, p))
+    for c in range(dim):
+        for i in range(n_points):
+            residual[c, i] = data[c, i] - _dot(design[i], solution[c])
+        for a in range(p):
+            out[c, a] = _weighted_dot(design_t[a], weights, residual[c])
+        if lam > 0:
+            for a in range(n_gamma):
+                out[c, a] -= lam * _dot(bending[a], solution[c, :n_gamma])
+        if alpha > 0:
+            for a in range(dim):
+                out[c, n_gamma + 1 + a] += alpha * (pull[a, c] - solution[c, n_gamma + 1 + a])
+    return out
 
 
-@njit(cache=True)
-def _fit(design, bending, bending_root, weights, residual_rhs, lam, alpha, pull):
-    """Unknowns [gamma; delta] of Eq. (6) (see TPSBasis.fit), (p, d)."""
+@njit(cache=True, fastmath=_REASSOCIATE)
+def _fit(design, design_t, bending, bending_root, weights, data, lam, alpha, pull):
+    """Unknowns [gamma; delta] of Eq. (6) (see TPSBasis.fit), one row per coordinate (d, p).
+
+    `data` (d, N) is the normalised target minus the source, the right-hand side of the data
+    rows before weighting.
+    """
     n_points, p = design.shape
-    dim = residual_rhs.shape[1]
+    dim = data.shape[0]
     n_gamma = bending.shape[0]
-    weighted = design * weights[:, None]
-    gram = weighted.T @ design
-    rhs = weighted.T @ residual_rhs
-    if lam > 0:
-        for a in range(n_gamma):
-            for b in range(a, n_gamma):
-                gram[a, b] += lam * bending[a, b]
+    gram = np.empty((p, p))
+    for a in range(p):
+        for b in range(a, p):
+            value = _weighted_dot(design_t[a], weights, design_t[b])
+            if lam > 0 and b < n_gamma:
+                value += lam * bending[a, b]
+            gram[a, b] = value
+            gram[b, a] = value
+    rhs = np.empty((dim, p))
+    for c in range(dim):
+        for a in range(p):
+            rhs[c, a] = _weighted_dot(design_t[a], weights, data[c])
     if alpha > 0:
         for a in range(dim):
             gram[n_gamma + 1 + a, n_gamma + 1 + a] += alpha
             for c in range(dim):
-                rhs[n_gamma + 1 + a, c] += alpha * pull[a, c]
-    if _cholesky(gram):
-        _cholesky_solve(gram, rhs)
-        correction = np.empty((p, dim))
-        _gradient(design, weights, residual_rhs, bending, lam, alpha, pull, rhs, correction)
-        _cholesky_solve(gram, correction)
+                rhs[c, n_gamma + 1 + a] += alpha * pull[a, c]
+    lower = np.zeros((p, p))
+    upper = np.zeros((p, p))
+    if _cholesky(gram, lower, upper):
+        _cholesky_solve(lower, upper, rhs)
+        correction = _normal_residual(
+            design, design_t, weights, data, bending, lam, alpha, pull, rhs
+        )
+        _cholesky_solve(lower, upper, correction)
         return rhs + correction
     # Rank deficient (a straight rope with a free affine part): the minimum-norm minimiser of
     # the stacked system, as the reference's rank-revealing solve returns.
@@ -216,7 +245,7 @@ def _fit(design, bending, bending_root, weights, residual_rhs, lam, alpha, pull)
         for a in range(p):
             stacked[i, a] = root * design[i, a]
         for c in range(dim):
-            target[i, c] = root * residual_rhs[i, c]
+            target[i, c] = root * data[c, i]
     if bend_rows:
         root = np.sqrt(lam)
         for a in range(n_gamma):
@@ -228,7 +257,46 @@ def _fit(design, bending, bending_root, weights, residual_rhs, lam, alpha, pull)
             stacked[n_points + bend_rows + a, n_gamma + 1 + a] = root
             for c in range(dim):
                 target[n_points + bend_rows + a, c] = root * pull[a, c]
-    return np.linalg.lstsq(stacked, target, rcond=_RANK_TOLERANCE)[0]
+    return np.ascontiguousarray(np.linalg.lstsq(stacked, target, rcond=_RANK_TOLERANCE)[0].T)
+
+
+@njit(cache=True)
+def _soft_targets(kernel, rows, columns, y, warped, data, mass, basis_shift, basis_scale, u):
+    """Targets of Eq. (6) (rows normalised by their inlier mass; a row with almost no inlier
+    mass keeps its point) as the fit's `data` (d, N), and that mass in `mass` (N,)."""
+    n, m, dim = warped.shape[0], y.shape[0], y.shape[1]
+    for i in range(n):
+        total = 0.0
+        for a in range(dim):
+            data[a, i] = 0.0
+        for j in range(m):
+            entry = rows[i] * kernel[i, j] * columns[j]
+            total += entry
+            for a in range(dim):
+                data[a, i] += entry * y[j, a]
+        mass[i] = total
+        for a in range(dim):
+            target = data[a, i] / total if total > 1e-12 else warped[i, a]
+            data[a, i] = (target - basis_shift[a]) / basis_scale - u[i, a]
+
+
+@njit(cache=True, fastmath=_REASSOCIATE)
+def _warp(solution, n_gamma, null_space, kernel_matrix, u, basis_shift, basis_scale, warped):
+    """The fitted TPS at the source, in `warped` (N, d); returns its kernel weights (d, N)."""
+    n, dim = u.shape
+    weights = np.empty((dim, n))
+    for c in range(dim):
+        gamma = solution[c, :n_gamma]
+        for i in range(n):
+            weights[c, i] = _dot(null_space[i], gamma)
+    for i in range(n):
+        for c in range(dim):
+            linear = u[i, c]  # the identity's share of A = I + delta_A
+            for a in range(dim):
+                linear += u[i, a] * solution[c, n_gamma + 1 + a]
+            bent = _dot(kernel_matrix[i], weights[c])
+            warped[i, c] = basis_shift[c] + basis_scale * ((linear + solution[c, n_gamma]) + bent)
+    return weights
 
 
 @njit(cache=True)
@@ -260,7 +328,8 @@ def anneal(
     starts, n, dim = linears.shape[0], x.shape[0], x.shape[1]
     m = y.shape[0]
     n_gamma = null_space.shape[1]
-    bending = bending_root.T @ bending_root
+    bending = np.ascontiguousarray(bending_root.T @ bending_root)
+    design_t = np.ascontiguousarray(design.T)
     out_weights = np.zeros((starts, n, dim))
     out_linear = np.empty((starts, dim, dim))
     out_translation = np.empty((starts, dim))
@@ -270,23 +339,25 @@ def anneal(
     transposed = np.empty((m + 1, n + 1))
     rows, columns = np.empty(n + 1), np.empty(m + 1)
     mass_rows, mass_columns = np.empty(n), np.empty(m)
-    targets = np.empty((n, dim))
+    data = np.empty((dim, n))
     mass = np.empty(n)
-    residual_rhs = np.empty((n, dim))
     eye = np.eye(dim)
+    n_steps = temperatures.shape[0]
     for start in range(starts):
         linear = linears[start].copy()
         translation = translations[start].copy()
-        warped = x @ linear
+        warped = np.empty((n, dim))
         for i in range(n):
-            for a in range(dim):
-                warped[i, a] += translation[a]
-        kernel_weights = np.zeros((n, dim))
-        for step in range(temperatures.shape[0] + 1):
-            last = step == temperatures.shape[0]
-            temperature = temperatures[min(step, temperatures.shape[0] - 1)]
-            repeats = 1 if last else inner_iterations
-            for _ in range(repeats):
+            for c in range(dim):
+                value = 0.0
+                for a in range(dim):
+                    value += x[i, a] * linear[a, c]
+                warped[i, c] = value + translation[c]
+        kernel_weights = np.zeros((dim, n))
+        for step in range(n_steps + 1):
+            last = step == n_steps
+            temperature = temperatures[min(step, n_steps - 1)]
+            for _ in range(1 if last else inner_iterations):
                 _kernel(warped, y, temperature, outlier_distance, pairs, kernel)
                 for i in range(n + 1):
                     for j in range(m + 1):
@@ -306,42 +377,37 @@ def anneal(
                         for j in range(m + 1):
                             out_match[start, i, j] = rows[i] * kernel[i, j] * columns[j]
                     break
-                # Soft targets of Eq. (6) and their weights.
-                for i in range(n):
-                    total = 0.0
-                    for a in range(dim):
-                        targets[i, a] = 0.0
-                    for j in range(m):
-                        entry = rows[i] * kernel[i, j] * columns[j]
-                        total += entry
-                        for a in range(dim):
-                            targets[i, a] += entry * y[j, a]
-                    mass[i] = total
-                    for a in range(dim):
-                        targets[i, a] = targets[i, a] / total if total > 1e-12 else warped[i, a]
+                _soft_targets(
+                    kernel, rows, columns, y, warped, data, mass, basis_shift, basis_scale, u
+                )
                 lam = lambdas[step]
                 pull = _nearest_rotation(linear) - eye
-                lam_n = lam / basis_scale**power
-                alpha_n = affine_regularization * lam / basis_scale**2
-                for i in range(n):
-                    for a in range(dim):
-                        residual_rhs[i, a] = (targets[i, a] - basis_shift[a]) / basis_scale - u[
-                            i, a
-                        ]
                 solution = _fit(
-                    design, bending, bending_root, mass, residual_rhs, lam_n, alpha_n, pull
+                    design,
+                    design_t,
+                    bending,
+                    bending_root,
+                    mass,
+                    data,
+                    lam / basis_scale**power,
+                    affine_regularization * lam / basis_scale**2,
+                    pull,
                 )
-                kernel_weights = null_space @ solution[:n_gamma]
-                translation = solution[n_gamma].copy()
-                linear = eye + solution[n_gamma + 1 :]
-                bent = kernel_matrix @ kernel_weights
-                warped = u @ linear
-                for i in range(n):
-                    for a in range(dim):
-                        warped[i, a] = basis_shift[a] + basis_scale * (
-                            (warped[i, a] + translation[a]) + bent[i, a]
-                        )
-        out_weights[start] = kernel_weights
+                kernel_weights = _warp(
+                    solution,
+                    n_gamma,
+                    null_space,
+                    kernel_matrix,
+                    u,
+                    basis_shift,
+                    basis_scale,
+                    warped,
+                )
+                for a in range(dim):
+                    translation[a] = solution[a, n_gamma]
+                    for c in range(dim):
+                        linear[a, c] = eye[a, c] + solution[c, n_gamma + 1 + a]
+        out_weights[start] = kernel_weights.T
         out_linear[start] = linear
         out_translation[start] = translation
         out_warped[start] = warped
