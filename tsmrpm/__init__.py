@@ -1,9 +1,11 @@
 """Non-rigid registration for trajectory transfer: TPS, TPS-RPM and TSM-RPM.
 
 Tang, Liu, Chen and Tomizuka, "Robotic Manipulation of Deformable Objects by Tangent Space
-Mapping and Non-Rigid Registration", IROS 2016. numpy and scipy only.
+Mapping and Non-Rigid Registration", IROS 2016. numpy and scipy, with numba compiling the
+annealing (see RPMConfig.backend).
 """
 
+from tsmrpm.many import tps_rpm_many
 from tsmrpm.rotations import orthogonalize
 from tsmrpm.rpm import Registration, RPMConfig, tps_rpm
 from tsmrpm.shape import StretchCheck, shape_distortion, shape_rms_distance, stretch_check
@@ -24,6 +26,7 @@ __all__ = [
     "shape_rms_distance",
     "stretch_check",
     "tps_rpm",
+    "tps_rpm_many",
     "tps_transfer",
     "tsm_transfer",
     "unit_tangents",

@@ -26,7 +26,7 @@ _PIVOT_RATIO = 1e-12
 _RANK_TOLERANCE = 1e-10
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _kernel(warped, y, temperature, outlier_distance, pairs, kernel):
     """Eq. (4) with the outlier row and column, in `kernel` (N + 1, N' + 1); see rpm.py."""
     n, m, dim = warped.shape[0], y.shape[0], y.shape[1]
@@ -70,7 +70,7 @@ def _kernel(warped, y, temperature, outlier_distance, pairs, kernel):
         kernel[pairs[k, 0], pairs[k, 1]] = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sinkhorn(kernel, transposed, iterations, tol, rows, columns, mass_rows, mass_columns):
     """Alternating normalisation of the inlier rows and columns; scalings in `rows`, `columns`.
 
@@ -104,7 +104,7 @@ def _sinkhorn(kernel, transposed, iterations, tol, rows, columns, mass_rows, mas
             columns[j] = 1.0 / max(mass_columns[j], _TINY)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _nearest_rotation(matrix):
     dim = matrix.shape[0]
     if dim == 2:
@@ -126,7 +126,7 @@ def _nearest_rotation(matrix):
 _REASSOCIATE = {"reassoc", "contract"}
 
 
-@njit(cache=True, fastmath=_REASSOCIATE)
+@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
 def _dot(a, b):
     total = 0.0
     for k in range(a.shape[0]):
@@ -134,7 +134,7 @@ def _dot(a, b):
     return total
 
 
-@njit(cache=True, fastmath=_REASSOCIATE)
+@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
 def _weighted_dot(a, weights, b):
     total = 0.0
     for k in range(a.shape[0]):
@@ -142,7 +142,7 @@ def _weighted_dot(a, weights, b):
     return total
 
 
-@njit(cache=True, fastmath=_REASSOCIATE)
+@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
 def _cholesky(gram, lower, upper):
     """lower @ lower.T = gram (and upper = lower.T); False if a pivot is not safely positive."""
     p = gram.shape[0]
@@ -163,7 +163,7 @@ def _cholesky(gram, lower, upper):
     return True
 
 
-@njit(cache=True, fastmath=_REASSOCIATE)
+@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
 def _cholesky_solve(lower, upper, rhs):
     """Solve lower @ upper @ x = rhs in place, one right-hand side per row of rhs (d, p)."""
     d, p = rhs.shape
@@ -175,7 +175,7 @@ def _cholesky_solve(lower, upper, rhs):
             x[i] = (x[i] - _dot(upper[i, i + 1 :], x[i + 1 :])) / upper[i, i]
 
 
-@njit(cache=True, fastmath=_REASSOCIATE)
+@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
 def _normal_residual(design, design_t, weights, data, bending, lam, alpha, pull, solution):
     """Minus the gradient of Eq. (6)'s objective at `solution` (d, p), from the unsquared
     data residual; the same layout as `solution`."""
@@ -198,7 +198,7 @@ def _normal_residual(design, design_t, weights, data, bending, lam, alpha, pull,
     return out
 
 
-@njit(cache=True, fastmath=_REASSOCIATE)
+@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
 def _fit(design, design_t, bending, bending_root, weights, data, lam, alpha, pull):
     """Unknowns [gamma; delta] of Eq. (6) (see TPSBasis.fit), one row per coordinate (d, p).
 
@@ -260,7 +260,7 @@ def _fit(design, design_t, bending, bending_root, weights, data, lam, alpha, pul
     return np.ascontiguousarray(np.linalg.lstsq(stacked, target, rcond=_RANK_TOLERANCE)[0].T)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _soft_targets(kernel, rows, columns, y, warped, data, mass, basis_shift, basis_scale, u):
     """Targets of Eq. (6) (rows normalised by their inlier mass; a row with almost no inlier
     mass keeps its point) as the fit's `data` (d, N), and that mass in `mass` (N,)."""
@@ -280,7 +280,7 @@ def _soft_targets(kernel, rows, columns, y, warped, data, mass, basis_shift, bas
             data[a, i] = (target - basis_shift[a]) / basis_scale - u[i, a]
 
 
-@njit(cache=True, fastmath=_REASSOCIATE)
+@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
 def _warp(solution, n_gamma, null_space, kernel_matrix, u, basis_shift, basis_scale, warped):
     """The fitted TPS at the source, in `warped` (N, d); returns its kernel weights (d, N)."""
     n, dim = u.shape
@@ -299,7 +299,7 @@ def _warp(solution, n_gamma, null_space, kernel_matrix, u, basis_shift, basis_sc
     return weights
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def anneal(
     x,
     y,
