@@ -7,8 +7,8 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.distance import cdist
 
+from tsmrpm._distances import squared_distances
 from tsmrpm._validation import as_points, check_config_fields
 from tsmrpm.rotations import nearest_rotation, rotation_about
 from tsmrpm.tps import TPS, TPSBasis
@@ -419,7 +419,7 @@ def _soft_correspondence(
     starts, n, m = len(warped), warped.shape[1], len(y)
     log_k = np.empty((starts, n + 1, m + 1))
     for start, points in enumerate(warped):
-        log_k[start, :n, :m] = -cdist(points, y, "sqeuclidean") / (2 * temperature)
+        log_k[start, :n, :m] = -squared_distances(points, y) / (2 * temperature)
     log_k[:, n, :] = log_k[:, :, m] = -(config.outlier_distance**2) / (2 * temperature)
     # The 1/T factor of Eq. (4) is common to every entry, outliers included, and cancels under
     # the normalisation; so do per-row and per-column factors of the inlier rows and columns,
@@ -487,7 +487,7 @@ def _objective(
 ) -> _Annealed:
     """Eq. (1) at the given T and lambda, over the inlier block of M."""
     inlier = match[:-1, :-1]
-    data_term = float(np.sum(inlier * cdist(warped, y, "sqeuclidean")))
+    data_term = float(np.sum(inlier * squared_distances(warped, y)))
     bending = transform.bending_energy
     positive = inlier[inlier > 0]
     entropy = float(temperature * np.sum(positive * np.log(positive)))

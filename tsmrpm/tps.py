@@ -23,9 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import eigh, lstsq, svd
-from scipy.spatial.distance import cdist
 
+from tsmrpm._distances import distances
 from tsmrpm._validation import as_array, as_points
 
 # Relative singular-value cut-off of the rank-revealing solves.
@@ -92,7 +91,7 @@ class TPS:
         """Evaluate f at `points` : (k, n) array; returns (k, n)."""
         points = as_points(points, "points", dim=self.dim)
         u = (points - self.shift) / self.scale
-        sigma = kernel(cdist(u, self.centers), self.dim)
+        sigma = kernel(distances(u, self.centers), self.dim)
         return self.shift + self.scale * (u @ self.linear + self.translation + sigma @ self.weights)
 
     def jacobian(self, points) -> np.ndarray:
@@ -108,7 +107,7 @@ class TPS:
     @property
     def bending_energy(self) -> float:
         """tr(W^T K W) of f in the caller's units: proportional to the integral of Eq. (3)."""
-        gram = kernel(cdist(self.centers, self.centers), self.dim)
+        gram = kernel(distances(self.centers, self.centers), self.dim)
         energy = float(np.einsum("ia,ij,ja->", self.weights, gram, self.weights))
         # Under x = shift + scale * u, the 2D energy is scale-free and the 3D one scales with it.
         return max(energy, 0.0) * self.scale ** (2 - _kernel_power(self.dim))
@@ -162,12 +161,12 @@ class TPSBasis:
         u = (source - normalisation.shift) / normalisation.scale
         dim = source.shape[1]
         affine_block = np.hstack([np.ones((len(u), 1)), u])
-        left, singular, _ = svd(affine_block, full_matrices=True)
+        left, singular, _ = np.linalg.svd(affine_block, full_matrices=True)
         rank = int(np.sum(singular > _RANK_TOLERANCE * singular[0]))
         null_space = left[:, rank:]
-        kernel_matrix = kernel(cdist(u, u), dim)
+        kernel_matrix = kernel(distances(u, u), dim)
         projected = null_space.T @ kernel_matrix @ null_space
-        values, vectors = eigh((projected + projected.T) / 2)
+        values, vectors = np.linalg.eigh((projected + projected.T) / 2)
         bending_root = (vectors * np.sqrt(np.clip(values, 0.0, None))).T
         design = np.hstack([kernel_matrix @ null_space, affine_block])
         return cls(
@@ -212,6 +211,10 @@ class TPSBasis:
             design[n_rows - dim :, n_gamma + 1 :] = np.sqrt(alpha) * np.eye(dim)
             pull = np.zeros((dim, dim)) if affine_target is None else affine_target - np.eye(dim)
             rhs[n_rows - dim :] = np.sqrt(alpha) * pull
+        # scipy.linalg is imported here, not with the module: it costs about 0.4 s, and the
+        # compiled annealing never needs it.
+        from scipy.linalg import lstsq
+
         solution = lstsq(
             design, rhs, cond=_RANK_TOLERANCE, lapack_driver="gelsy", check_finite=False
         )[0]

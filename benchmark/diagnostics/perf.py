@@ -1,23 +1,39 @@
 """Speed figures: registration time, and the cost of a simulation step with both arms tracking.
 
-Each figure is the median of repeats, next to a baseline measured in the same process: the
-paper's plain TPS-RPM (one start, no affine term) for registration, the rope and table alone
-for the simulation.
+Each figure is the median of repeats, next to a baseline measured in the same process: a page
+of NumPy TPS-RPM (:mod:`baseline_rpm`) for registration, the rope and table alone for the
+simulation. :func:`run_perf` is the benchmark of record (`tsmrpm-bench perf`): the
+registration table for N = 21, 50, 100, 200 in 2D and 21 in 3D, the many-registration
+throughput, the first call in a fresh process and the simulation step costs, in perf.json.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import platform
+import subprocess
+import sys
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
+from tsmrpm_bench.diagnostics.baseline_rpm import baseline_tps_rpm
 from tsmrpm_bench.grid import PAPER_GRID, TRAINING_STATE, straightening_demo
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.execute import execute
 from tsmrpm_bench.sim.scene import Scene
 
-from tsmrpm import RPMConfig, tps_rpm, tsm_transfer
+from tsmrpm import RPMConfig, tps_rpm, tps_rpm_many, tsm_transfer
 
 PLAIN = RPMConfig(affine_regularization=0.0, rotation_starts=1)
+DEFAULT = RPMConfig()
+# shape_distortion as the benchmark calls it: the run's settings with one rotation start.
+DISTORTION = RPMConfig(rotation_starts=1)
+# (dimension, points, grid states timed, states timed for the NumPy reference backend)
+SIZES = ((2, 21, 15, 5), (2, 50, 6, 2), (2, 100, 3, 1), (2, 200, 2, 1), (3, 21, 10, 3))
+SWEEP_PLANS, SWEEP_DISTORTIONS = 7350, 14700
 
 
 def _median_seconds(call, repeats: int) -> float:
@@ -74,3 +90,175 @@ def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> di
         "wall_s_per_simulated_s": step_ms / 1e3 * (1.0 / config.time_step_s),
         "rebuild_ms": 1e3 * float(np.median(rebuild)),
     }
+
+
+def _ropes(dim: int, points: int, states: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The training rope and `states` grid ropes with `points` nodes; in 3D lifted off the
+    table by a gentle arch (a different one for each state)."""
+    ids = np.linspace(0, len(PAPER_GRID) - 1, states).astype(int)
+    train = TRAINING_STATE.nodes(segments=points - 1)
+    tests = [PAPER_GRID.state(int(i)).nodes(segments=points - 1) for i in ids]
+    if dim == 3:
+        arc = np.linspace(0.0, np.pi, points)
+        train = np.column_stack([train, 0.02 * np.sin(arc)])
+        tests = [
+            np.column_stack([t, 0.01 * (1 + k % 3) * np.sin(arc + 0.3 * k)])
+            for k, t in enumerate(tests)
+        ]
+    return train, tests
+
+
+def _median_ms(register, source: np.ndarray, targets: list[np.ndarray], config=None) -> float:
+    """Median milliseconds of register(source, target[, config]) over the targets."""
+    arguments = () if config is None else (config,)
+    return 1e3 * float(
+        np.median(
+            [_median_seconds(lambda t=t: register(source, t, *arguments), 1) for t in targets]
+        )
+    )
+
+
+def registration_table(sizes=SIZES) -> list[dict]:
+    """One row per (dim, N): medians in milliseconds of the NumPy baseline, `tps_rpm` with the
+    default, plain and one-start (shape distortion) settings, the default on the NumPy
+    reference backend, and the ratios."""
+    rows = []
+    for dim, points, states, reference_states in sizes:
+        train, tests = _ropes(dim, points, states)
+        tps_rpm(train, tests[0])  # compiled kernels loaded before the clock starts
+        baseline = _median_ms(baseline_tps_rpm, train, tests)
+        default = _median_ms(tps_rpm, train, tests, DEFAULT)
+        plain = _median_ms(tps_rpm, train, tests, PLAIN)
+        one_start = _median_ms(tps_rpm, train, tests, DISTORTION)
+        reference = _median_ms(
+            tps_rpm,
+            train,
+            tests[:: max(1, states // reference_states)][:reference_states],
+            replace(DEFAULT, backend="numpy"),
+        )
+        rows.append(
+            {
+                "dim": dim,
+                "points": points,
+                "baseline_ms": baseline,
+                "default_ms": default,
+                "plain_ms": plain,
+                "distortion_ms": one_start,
+                "reference_default_ms": reference,
+                "baseline_over_default": baseline / default,
+                "baseline_over_plain": baseline / plain,
+                "baseline_over_distortion": baseline / one_start,
+                "reference_over_default": reference / default,
+            }
+        )
+    return rows
+
+
+def many_throughput(plans: int = 60, workers: int | None = None) -> dict:
+    """Registrations per second of :func:`tps_rpm_many` on grid ropes, `plans` default
+    registrations and twice as many one-start ones (the benchmark's mix), serial and on
+    `workers` threads, and the time the paper sweep's registrations would take."""
+    workers = workers or os.cpu_count() or 1
+    train, tests = _ropes(2, 21, plans)
+    distortion_tests = tests + tests[::-1]
+    tps_rpm_many(train, tests[:2], DEFAULT, workers=workers)
+    figures = {"workers": workers}
+    for label, count in (("serial", 1), ("parallel", workers)):
+        started = time.perf_counter()
+        tps_rpm_many(train, tests, DEFAULT, workers=count)
+        plan_s = (time.perf_counter() - started) / len(tests)
+        started = time.perf_counter()
+        tps_rpm_many(train, distortion_tests, DISTORTION, workers=count)
+        distortion_s = (time.perf_counter() - started) / len(distortion_tests)
+        figures[f"{label}_plans_per_s"] = 1.0 / plan_s
+        figures[f"{label}_distortions_per_s"] = 1.0 / distortion_s
+        figures[f"{label}_paper_sweep_s"] = SWEEP_PLANS * plan_s + SWEEP_DISTORTIONS * distortion_s
+    return figures
+
+
+_FIRST_CALL = """
+import time
+started = time.perf_counter()
+import numpy as np
+import tsmrpm
+imported = time.perf_counter()
+arc = np.linspace(0.0, 0.4, 21)
+source = np.column_stack([np.minimum(arc, 0.2), np.maximum(arc - 0.2, 0.0)])
+target = source @ np.array([[0.8, -0.6], [0.6, 0.8]])
+tsmrpm.tps_rpm(source, target)
+called = time.perf_counter()
+tsmrpm.tps_rpm(source, target)
+print(imported - started, called - imported, time.perf_counter() - called)
+"""
+
+
+def first_call_cost(runs: int = 2) -> dict:
+    """Seconds for `import tsmrpm` and for the first and a second `tps_rpm` in a fresh process;
+    the last of `runs` processes (the earlier ones leave the compiled kernels cached)."""
+    for _ in range(runs):
+        output = subprocess.run(
+            [sys.executable, "-c", _FIRST_CALL], capture_output=True, text=True, check=True
+        ).stdout
+    imported, first, second = (float(value) for value in output.split())
+    return {"import_s": imported, "first_call_s": first, "second_call_s": second}
+
+
+def run_perf(out_dir: Path, trials: int = 3, sizes=SIZES) -> dict:
+    """The benchmark of record: every figure above, written to OUT_DIR/perf.json.
+
+    Returns the figures: "registration" (the table, one dict per row), "many", "first_call",
+    "simulation" and "context"; :func:`format_perf` prints them.
+    """
+    started = time.perf_counter()
+    figures = {
+        "registration": registration_table(sizes),
+        "many": many_throughput(),
+        "first_call": first_call_cost(),
+        "simulation": simulation_step_cost(trials),
+    }
+    figures["context"] = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "processor": platform.processor(),
+        "cpus": os.cpu_count(),
+        "numpy": np.__version__,
+        "backend": _backend_name(),
+        "wall_s": time.perf_counter() - started,
+    }
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "perf.json").write_text(json.dumps(figures, indent=2) + "\n")
+    return figures
+
+
+def _backend_name() -> str:
+    from tsmrpm.rpm import compiled_kernels
+
+    module = compiled_kernels(required=False)
+    if module is None:
+        return "numpy"
+    import numba
+
+    return f"compiled (numba {numba.__version__})"
+
+
+def format_perf(figures: dict) -> str:
+    """The figures of :func:`run_perf` as text: the table, then one line per other figure."""
+    header = (
+        f"{'dim':>3} {'N':>4} {'baseline':>9} {'default':>8} {'x':>6} {'plain':>8} {'x':>6} "
+        f"{'distort':>8} {'x':>6} {'numpy-ref':>9} {'x':>6}"
+    )
+    lines = ["registration, median ms (x: baseline or reference over this)", header]
+    for row in figures["registration"]:
+        lines.append(
+            f"{row['dim']:>3} {row['points']:>4} {row['baseline_ms']:>9.2f} "
+            f"{row['default_ms']:>8.2f} {row['baseline_over_default']:>6.1f} "
+            f"{row['plain_ms']:>8.2f} {row['baseline_over_plain']:>6.1f} "
+            f"{row['distortion_ms']:>8.2f} {row['baseline_over_distortion']:>6.1f} "
+            f"{row['reference_default_ms']:>9.2f} {row['reference_over_default']:>6.1f}"
+        )
+    for section in ("many", "first_call", "simulation", "context"):
+        for name, value in figures[section].items():
+            text = f"{value:.4g}" if isinstance(value, float) else str(value)
+            lines.append(f"{section}.{name:28s} {text}")
+    return "\n".join(lines)
