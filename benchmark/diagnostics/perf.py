@@ -211,7 +211,7 @@ def run_perf(out_dir: Path, trials: int = 3, sizes=SIZES) -> dict:
     """
     started = time.perf_counter()
     figures = {
-        "registration": registration_table(sizes),
+        "registration": _on_one_core(sizes),
         "many": many_throughput(),
         "first_call": first_call_cost(),
         "simulation": simulation_step_cost(trials),
@@ -229,6 +229,26 @@ def run_perf(out_dir: Path, trials: int = 3, sizes=SIZES) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "perf.json").write_text(json.dumps(figures, indent=2) + "\n")
     return figures
+
+
+_ONE_THREAD = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+
+
+def _on_one_core(sizes) -> list[dict]:
+    """registration_table in a fresh process whose BLAS runs one thread (the NumPy reference
+    and baseline would otherwise spread their larger solves over the cores)."""
+    code = (
+        "import json, sys; from tsmrpm_bench.diagnostics.perf import registration_table; "
+        "print(json.dumps(registration_table(json.loads(sys.argv[1]))))"
+    )
+    output = subprocess.run(
+        [sys.executable, "-c", code, json.dumps([list(size) for size in sizes])],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, **_ONE_THREAD},
+    ).stdout
+    return json.loads(output.strip().splitlines()[-1])
 
 
 def _backend_name() -> str:
