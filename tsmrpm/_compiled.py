@@ -24,6 +24,30 @@ _TINY = 1e-300
 # conditioned (cond(G) > 1e12, cond of the least-squares system > 1e6) to trust: solve by SVD.
 _PIVOT_RATIO = 1e-12
 _RANK_TOLERANCE = 1e-10
+# From this many unknowns on, the normal matrix is formed by BLAS (O(N^3), where BLAS wins);
+# below, the call costs more than the loops.
+_BLAS_SIZE = 48
+
+
+# The solve's sums may be reassociated (vectorised, summed in another order: rounding only);
+# nothing is assumed about NaN or infinity.
+_REASSOCIATE = {"reassoc", "contract"}
+
+
+@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
+def _dot(a, b):
+    total = 0.0
+    for k in range(a.shape[0]):
+        total += a[k] * b[k]
+    return total
+
+
+@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
+def _weighted_dot(a, weights, b):
+    total = 0.0
+    for k in range(a.shape[0]):
+        total += a[k] * weights[k] * b[k]
+    return total
 
 
 @njit(cache=True, nogil=True)
@@ -70,38 +94,27 @@ def _kernel(warped, y, temperature, outlier_distance, pairs, kernel):
         kernel[pairs[k, 0], pairs[k, 1]] = 1.0
 
 
-@njit(cache=True, nogil=True)
-def _sinkhorn(kernel, transposed, iterations, tol, rows, columns, mass_rows, mass_columns):
-    """Alternating normalisation of the inlier rows and columns; scalings in `rows`, `columns`.
-
-    Loops run over the contiguous index innermost so that each sum keeps its order and still
-    vectorises.
-    """
+@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
+def _sinkhorn(kernel, transposed, iterations, tol, rows, columns, mass_rows):
+    """Alternating normalisation of the inlier rows and columns (the reference's loop and
+    stopping rule); the scalings in `rows` (N + 1,) and `columns` (N' + 1,), whose outlier
+    entries stay 1. `transposed` is `kernel` transposed, so that every sum runs over
+    contiguous memory."""
     n, m = kernel.shape[0] - 1, kernel.shape[1] - 1
     rows[:] = 1.0
     columns[:] = 1.0
     for _ in range(iterations):
-        mass_rows[:] = 0.0
-        for j in range(m + 1):
-            c = columns[j]
-            for i in range(n):
-                mass_rows[i] += transposed[j, i] * c
         worst = 0.0
         for i in range(n):
-            gap = abs(rows[i] * mass_rows[i] - 1.0)
-            if gap > worst:
-                worst = gap
+            mass = _dot(kernel[i], columns)
+            mass_rows[i] = mass
+            worst = max(worst, abs(rows[i] * mass - 1.0))
         if worst < tol:
             break
         for i in range(n):
             rows[i] = 1.0 / max(mass_rows[i], _TINY)
-        mass_columns[:] = 0.0
-        for i in range(n + 1):
-            r = rows[i]
-            for j in range(m):
-                mass_columns[j] += kernel[i, j] * r
         for j in range(m):
-            columns[j] = 1.0 / max(mass_columns[j], _TINY)
+            columns[j] = 1.0 / max(_dot(transposed[j], rows), _TINY)
 
 
 @njit(cache=True, nogil=True)
@@ -119,27 +132,6 @@ def _nearest_rotation(matrix):
         sign = 1.0
     left[:, dim - 1] *= sign
     return left @ right
-
-
-# The solve's sums may be reassociated (vectorised, summed in another order: rounding only);
-# nothing is assumed about NaN or infinity.
-_REASSOCIATE = {"reassoc", "contract"}
-
-
-@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
-def _dot(a, b):
-    total = 0.0
-    for k in range(a.shape[0]):
-        total += a[k] * b[k]
-    return total
-
-
-@njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
-def _weighted_dot(a, weights, b):
-    total = 0.0
-    for k in range(a.shape[0]):
-        total += a[k] * weights[k] * b[k]
-    return total
 
 
 @njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
@@ -208,14 +200,19 @@ def _fit(design, design_t, bending, bending_root, weights, data, lam, alpha, pul
     n_points, p = design.shape
     dim = data.shape[0]
     n_gamma = bending.shape[0]
-    gram = np.empty((p, p))
-    for a in range(p):
-        for b in range(a, p):
-            value = _weighted_dot(design_t[a], weights, design_t[b])
-            if lam > 0 and b < n_gamma:
-                value += lam * bending[a, b]
-            gram[a, b] = value
-            gram[b, a] = value
+    if p >= _BLAS_SIZE:
+        gram = design_t @ (design * weights[:, None])
+        if lam > 0:
+            gram[:n_gamma, :n_gamma] += lam * bending
+    else:
+        gram = np.empty((p, p))
+        for a in range(p):
+            for b in range(a, p):
+                value = _weighted_dot(design_t[a], weights, design_t[b])
+                if lam > 0 and b < n_gamma:
+                    value += lam * bending[a, b]
+                gram[a, b] = value
+                gram[b, a] = value
     rhs = np.empty((dim, p))
     for c in range(dim):
         for a in range(p):
@@ -338,7 +335,7 @@ def anneal(
     kernel = np.empty((n + 1, m + 1))
     transposed = np.empty((m + 1, n + 1))
     rows, columns = np.empty(n + 1), np.empty(m + 1)
-    mass_rows, mass_columns = np.empty(n), np.empty(m)
+    mass_rows = np.empty(n)
     data = np.empty((dim, n))
     mass = np.empty(n)
     eye = np.eye(dim)
@@ -363,14 +360,7 @@ def anneal(
                     for j in range(m + 1):
                         transposed[j, i] = kernel[i, j]
                 _sinkhorn(
-                    kernel,
-                    transposed,
-                    sinkhorn_iterations,
-                    sinkhorn_tol,
-                    rows,
-                    columns,
-                    mass_rows,
-                    mass_columns,
+                    kernel, transposed, sinkhorn_iterations, sinkhorn_tol, rows, columns, mass_rows
                 )
                 if last:
                     for i in range(n + 1):
