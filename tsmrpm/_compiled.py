@@ -73,14 +73,13 @@ def _kernel(warped, y, temperature, outlier_distance, pairs, kernel):
                 top = log_k[i, j]
         for j in range(m + 1):
             log_k[i, j] -= top
-    for j in range(m):
-        top = log_k[0, j]
-        for i in range(1, n + 1):
-            if log_k[i, j] > top:
-                top = log_k[i, j]
-        for i in range(n + 1):
-            log_k[i, j] -= top
+    column_top = log_k[0, :m].copy()  # row by row, so that the loops run along memory
+    for i in range(1, n + 1):
+        for j in range(m):
+            column_top[j] = max(column_top[j], log_k[i, j])
     for i in range(n + 1):
+        for j in range(m):
+            log_k[i, j] -= column_top[j]
         for j in range(m + 1):
             value = log_k[i, j]
             kernel[i, j] = np.exp(value) if value > _LOG_FLOOR else 0.0
@@ -258,22 +257,23 @@ def _fit(design, design_t, bending, bending_root, weights, data, lam, alpha, pul
 
 
 @njit(cache=True, nogil=True)
-def _soft_targets(kernel, rows, columns, y, warped, data, mass, basis_shift, basis_scale, u):
+def _soft_targets(kernel, rows, columns, y_t, warped, data, mass, basis_shift, basis_scale, u):
     """Targets of Eq. (6) (rows normalised by their inlier mass; a row with almost no inlier
-    mass keeps its point) as the fit's `data` (d, N), and that mass in `mass` (N,)."""
-    n, m, dim = warped.shape[0], y.shape[0], y.shape[1]
+    mass keeps its point) as the fit's `data` (d, N), and that mass in `mass` (N,); `y_t` is the
+    target transposed (d, N')."""
+    n, m, dim = warped.shape[0], y_t.shape[1], y_t.shape[0]
+    entries = np.empty(m)
     for i in range(n):
         total = 0.0
-        for a in range(dim):
-            data[a, i] = 0.0
         for j in range(m):
-            entry = rows[i] * kernel[i, j] * columns[j]
-            total += entry
-            for a in range(dim):
-                data[a, i] += entry * y[j, a]
+            entries[j] = rows[i] * kernel[i, j] * columns[j]
+            total += entries[j]
         mass[i] = total
         for a in range(dim):
-            target = data[a, i] / total if total > 1e-12 else warped[i, a]
+            weighted = 0.0
+            for j in range(m):
+                weighted += entries[j] * y_t[a, j]
+            target = weighted / total if total > 1e-12 else warped[i, a]
             data[a, i] = (target - basis_shift[a]) / basis_scale - u[i, a]
 
 
@@ -327,6 +327,7 @@ def anneal(
     n_gamma = null_space.shape[1]
     bending = np.ascontiguousarray(bending_root.T @ bending_root)
     design_t = np.ascontiguousarray(design.T)
+    y_t = np.ascontiguousarray(y.T)
     out_weights = np.zeros((starts, n, dim))
     out_linear = np.empty((starts, dim, dim))
     out_translation = np.empty((starts, dim))
@@ -368,7 +369,7 @@ def anneal(
                             out_match[start, i, j] = rows[i] * kernel[i, j] * columns[j]
                     break
                 _soft_targets(
-                    kernel, rows, columns, y, warped, data, mass, basis_shift, basis_scale, u
+                    kernel, rows, columns, y_t, warped, data, mass, basis_shift, basis_scale, u
                 )
                 lam = lambdas[step]
                 pull = _nearest_rotation(linear) - eye
