@@ -27,6 +27,9 @@ _RANK_TOLERANCE = 1e-10
 # From this many unknowns on, the normal matrix is formed by BLAS (O(N^3), where BLAS wins);
 # below, the call costs more than the loops.
 _BLAS_SIZE = 48
+# Up to this many unknowns, each design row's outer product is kept (N p^2 numbers) and the
+# normal matrix is their weighted sum: one long vectorised loop instead of p^2 short sums.
+_PRODUCTS_SIZE = 32
 
 
 # The solve's sums may be reassociated (vectorised, summed in another order: rounding only);
@@ -190,16 +193,27 @@ def _normal_residual(design, design_t, weights, data, bending, lam, alpha, pull,
 
 
 @njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
-def _fit(design, design_t, bending, bending_root, weights, data, lam, alpha, pull):
+def _fit(design, design_t, products, bending, bending_root, weights, data, lam, alpha, pull):
     """Unknowns [gamma; delta] of Eq. (6) (see TPSBasis.fit), one row per coordinate (d, p).
 
     `data` (d, N) is the normalised target minus the source, the right-hand side of the data
-    rows before weighting.
+    rows before weighting. `products` (N, p * p) holds each design row's outer product with
+    itself, or has no rows (then the normal matrix is summed another way).
     """
     n_points, p = design.shape
     dim = data.shape[0]
     n_gamma = bending.shape[0]
-    if p >= _BLAS_SIZE:
+    if products.shape[0] > 0:
+        gram = np.zeros((p, p))
+        if lam > 0:
+            gram[:n_gamma, :n_gamma] = lam * bending
+        flat = gram.reshape(p * p)
+        for i in range(n_points):
+            w = weights[i]
+            row = products[i]
+            for k in range(p * p):
+                flat[k] += w * row[k]
+    elif p >= _BLAS_SIZE:
         gram = design_t @ (design * weights[:, None])
         if lam > 0:
             gram[:n_gamma, :n_gamma] += lam * bending
@@ -328,6 +342,12 @@ def anneal(
     bending = np.ascontiguousarray(bending_root.T @ bending_root)
     design_t = np.ascontiguousarray(design.T)
     y_t = np.ascontiguousarray(y.T)
+    p = design.shape[1]
+    products = np.empty((n if p <= _PRODUCTS_SIZE else 0, p * p))
+    for i in range(products.shape[0]):
+        for a in range(p):
+            for b in range(p):
+                products[i, a * p + b] = design[i, a] * design[i, b]
     out_weights = np.zeros((starts, n, dim))
     out_linear = np.empty((starts, dim, dim))
     out_translation = np.empty((starts, dim))
@@ -376,6 +396,7 @@ def anneal(
                 solution = _fit(
                     design,
                     design_t,
+                    products,
                     bending,
                     bending_root,
                     mass,
