@@ -32,7 +32,7 @@ DEFAULT = RPMConfig()
 # shape_distortion as the benchmark calls it: the run's settings with one rotation start.
 DISTORTION = RPMConfig(rotation_starts=1)
 # (dimension, points, grid states timed, states timed for the NumPy reference backend)
-SIZES = ((2, 21, 15, 5), (2, 50, 6, 2), (2, 100, 3, 1), (2, 200, 2, 1), (3, 21, 10, 3))
+SIZES = ((2, 21, 12, 4), (2, 50, 5, 2), (2, 100, 3, 1), (2, 200, 2, 1), (3, 21, 8, 3))
 SWEEP_PLANS, SWEEP_DISTORTIONS = 7350, 14700
 
 
@@ -108,17 +108,18 @@ def _ropes(dim: int, points: int, states: int) -> tuple[np.ndarray, list[np.ndar
     return train, tests
 
 
-def _median_ms(register, source: np.ndarray, targets: list[np.ndarray], config=None) -> float:
-    """Median milliseconds of register(source, target[, config]) over the targets."""
-    arguments = () if config is None else (config,)
-    return 1e3 * float(
-        np.median(
-            [_median_seconds(lambda t=t: register(source, t, *arguments), 1) for t in targets]
-        )
-    )
+def _interleaved_ms(calls: dict, targets: list[np.ndarray], repeats: int) -> dict:
+    """Median milliseconds of each call(target) over the targets and `repeats` rounds, the
+    calls taking turns on each target so that a slow spell of the machine hits all alike."""
+    samples = {name: [] for name in calls}
+    for target in targets:
+        for _ in range(repeats):
+            for name, call in calls.items():
+                samples[name].append(_median_seconds(lambda c=call, t=target: c(t), 1))
+    return {name: 1e3 * float(np.median(times)) for name, times in samples.items()}
 
 
-def registration_table(sizes=SIZES) -> list[dict]:
+def registration_table(sizes=SIZES, repeats: int = 3) -> list[dict]:
     """One row per (dim, N): medians in milliseconds of the NumPy baseline, `tps_rpm` with the
     default, plain and one-start (shape distortion) settings, the default on the NumPy
     reference backend, and the ratios."""
@@ -126,29 +127,34 @@ def registration_table(sizes=SIZES) -> list[dict]:
     for dim, points, states, reference_states in sizes:
         train, tests = _ropes(dim, points, states)
         tps_rpm(train, tests[0])  # compiled kernels loaded before the clock starts
-        baseline = _median_ms(baseline_tps_rpm, train, tests)
-        default = _median_ms(tps_rpm, train, tests, DEFAULT)
-        plain = _median_ms(tps_rpm, train, tests, PLAIN)
-        one_start = _median_ms(tps_rpm, train, tests, DISTORTION)
-        reference = _median_ms(
-            tps_rpm,
-            train,
-            tests[:: max(1, states // reference_states)][:reference_states],
-            replace(DEFAULT, backend="numpy"),
+        times = _interleaved_ms(
+            {
+                "baseline": lambda t, s=train: baseline_tps_rpm(s, t),
+                "default": lambda t, s=train: tps_rpm(s, t, DEFAULT),
+                "plain": lambda t, s=train: tps_rpm(s, t, PLAIN),
+                "distortion": lambda t, s=train: tps_rpm(s, t, DISTORTION),
+            },
+            tests,
+            repeats,
         )
+        reference = _interleaved_ms(
+            {"reference": lambda t, s=train: tps_rpm(s, t, replace(DEFAULT, backend="numpy"))},
+            tests[:: max(1, states // reference_states)][:reference_states],
+            1,
+        )["reference"]
         rows.append(
             {
                 "dim": dim,
                 "points": points,
-                "baseline_ms": baseline,
-                "default_ms": default,
-                "plain_ms": plain,
-                "distortion_ms": one_start,
+                "baseline_ms": times["baseline"],
+                "default_ms": times["default"],
+                "plain_ms": times["plain"],
+                "distortion_ms": times["distortion"],
                 "reference_default_ms": reference,
-                "baseline_over_default": baseline / default,
-                "baseline_over_plain": baseline / plain,
-                "baseline_over_distortion": baseline / one_start,
-                "reference_over_default": reference / default,
+                "baseline_over_default": times["baseline"] / times["default"],
+                "baseline_over_plain": times["baseline"] / times["plain"],
+                "baseline_over_distortion": times["baseline"] / times["distortion"],
+                "reference_over_default": reference / times["default"],
             }
         )
     return rows
