@@ -15,6 +15,8 @@ cached on disk (``cache=True``), so later processes load them in a fraction of a
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -53,6 +55,26 @@ def _weighted_dot(a, weights, b):
     return total
 
 
+# exp(x) for _LOG_FLOOR < x <= 0 as 2^k exp(r), |r| <= ln(2) / 2, exp(r) by its Taylor series
+# to degree 13 (truncation below 1e-17 relative): within an ulp of the C library's exp, and a
+# loop of it vectorises.
+_LN2_HIGH = 6.93147180369123816490e-01
+_LN2_LOW = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+_POWERS_OF_HALF = np.array([2.0**-k for k in range(1075)])
+_TAYLOR = np.array([1.0 / math.factorial(k) for k in range(13, -1, -1)])
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _exp(x):
+    k = np.floor(x * _INV_LN2 + 0.5)
+    r = (x - k * _LN2_HIGH) - k * _LN2_LOW
+    value = _TAYLOR[0]
+    for coefficient in _TAYLOR[1:]:
+        value = value * r + coefficient
+    return value * _POWERS_OF_HALF[int(-k)]
+
+
 @njit(cache=True, nogil=True)
 def _kernel(warped, y, temperature, outlier_distance, pairs, kernel):
     """Eq. (4) with the outlier row and column, in `kernel` (N + 1, N' + 1); see rpm.py."""
@@ -85,7 +107,7 @@ def _kernel(warped, y, temperature, outlier_distance, pairs, kernel):
             log_k[i, j] -= column_top[j]
         for j in range(m + 1):
             value = log_k[i, j]
-            kernel[i, j] = np.exp(value) if value > _LOG_FLOOR else 0.0
+            kernel[i, j] = _exp(value) if value > _LOG_FLOOR else 0.0
     kernel[n, m] = 0.0
     for k in range(pairs.shape[0]):
         for j in range(m + 1):
