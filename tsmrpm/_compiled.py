@@ -9,8 +9,9 @@ unsquared residual, and falls back to numba's SVD least-squares solver (the same
 when the system is rank deficient or badly conditioned. Results agree with the reference to
 rounding (about 1e-13 on the grid ropes).
 
-Importing this module imports numba (about 0.3 s); the kernels are compiled on first use and
-cached on disk (``cache=True``), so later processes load them in a fraction of a second.
+Importing this module imports numba (about 0.3 s). The kernels are compiled on their first use
+on a machine (30-75 s here, once; most of it numba's least-squares solver of the fallback) and
+cached on disk (``cache=True``): later processes load them in under a second.
 """
 
 from __future__ import annotations
