@@ -237,11 +237,11 @@ def _reachability(args: argparse.Namespace) -> int:
 
 
 def _perf(args: argparse.Namespace) -> int:
-    from tsmrpm_bench.diagnostics.perf import registration_times, simulation_step_cost
+    from tsmrpm_bench.diagnostics.perf import format_perf, run_perf
 
-    figures = {**registration_times(args.states), **simulation_step_cost(args.trials)}
-    for name, value in figures.items():
-        print(f"{name:28s} {value:.4g}")
+    figures = run_perf(args.out, trials=args.trials)
+    print(format_perf(figures))
+    print(f"wrote {args.out / 'perf.json'}")
     return 0
 
 
@@ -398,14 +398,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     perf = commands.add_parser(
         "perf",
-        help="registration time and simulation step cost (medians, with same-process baselines)",
+        help="the benchmark of record: registration and simulation costs (medians, ratios "
+        "against baselines run in the same process)",
         description=(
-            "Time tps_rpm with the default and the plain configuration, and the cost of a "
-            "simulation step while both arms track a TSM-RPM plan against the idle scene."
+            "Time tps_rpm (default and plain configurations) on ropes of 21 to 200 points "
+            "beside a straightforward NumPy TPS-RPM and the NumPy reference, the throughput of "
+            "tps_rpm_many, the first call in a fresh process, and the cost of a simulation "
+            "step while the arms track a plan against the idle scene; writes OUT/perf.json."
         ),
     )
-    perf.add_argument("--states", type=_positive, default=20, help="grid states to register")
-    perf.add_argument("--trials", type=_positive, default=3, help="simulated trials")
+    perf.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/perf"),
+        help="output folder (default: %(default)s)",
+    )
+    perf.add_argument(
+        "--trials", type=_positive, default=3, help="simulated trials (default: %(default)s)"
+    )
     perf.set_defaults(handler=_perf)
     return parser
 

@@ -1,5 +1,5 @@
-"""The distribution as a user installs it: the library alone needs numpy and scipy, nothing
-generic lands at the top of site-packages, and the CLI works from any directory."""
+"""The distribution as a user installs it: the library alone needs numpy, scipy and numba,
+nothing generic lands at the top of site-packages, and the CLI works from any directory."""
 
 import subprocess
 import sys
@@ -47,7 +47,7 @@ def test_the_wheel_installs_only_the_project_s_own_top_level_names(wheel):
     assert "tsmrpm_bench/configs/paper.toml" in names
     assert "tsmrpm_bench/assets/lrmate200id7l/lrmate200id7l.urdf" in names
     plain = sorted(r.split(">")[0] for r in requires if "extra ==" not in r)
-    assert plain == ["numpy", "scipy"]
+    assert plain == ["numba", "numpy", "scipy"]
     bench = [r for r in requires if 'extra == "bench"' in r]
     assert any(r.startswith("pybullet") for r in bench)
 
@@ -61,7 +61,7 @@ def test_the_library_alone_imports_and_registers_in_a_fresh_environment(wheel, t
         check=True,
         timeout=300,
     )
-    # numpy and scipy from this environment, and nothing else of it (no pybullet, pandas, ...).
+    # numpy, scipy and numba from this environment, and nothing else of it (no pybullet, ...).
     site = Path(sysconfig.get_paths()["purelib"])
     target = Path(
         subprocess.run(
@@ -72,14 +72,15 @@ def test_the_library_alone_imports_and_registers_in_a_fresh_environment(wheel, t
         ).stdout.strip()
     )
     for entry in site.iterdir():
-        if entry.name.split(".")[0].split("-")[0] in ("numpy", "scipy"):
+        if entry.name.split(".")[0].split("-")[0] in ("numpy", "scipy", "numba", "llvmlite"):
             (target / entry.name).symlink_to(entry)
     check = (
         "import importlib.util, sys\n"
         "import numpy as np, tsmrpm\n"
         "line = np.linspace(0, 1, 11)\n"
         "rope = np.column_stack([line, 0.1 * line ** 2])\n"
-        "registration = tsmrpm.tps_rpm(rope, rope + [0.05, 0.02])\n"
+        "config = tsmrpm.RPMConfig(backend='numpy')  # the reference: no compiling here\n"
+        "registration = tsmrpm.tps_rpm(rope, rope + [0.05, 0.02], config)\n"
         "assert registration.correspondence.argmax(axis=1).tolist() == list(range(11))\n"
         "for name in ('pybullet', 'pandas', 'matplotlib', 'sim', 'benchmark', 'assets'):\n"
         "    assert importlib.util.find_spec(name) is None, name\n"

@@ -1,3 +1,4 @@
+import json
 import subprocess
 import sys
 
@@ -38,16 +39,13 @@ def test_bad_every_is_refused(capsys):
     assert "--every" in capsys.readouterr().err
 
 
-def test_perf_prints_medians_with_their_baselines(capsys):
-    assert main(["perf", "--states", "2", "--trials", "1"]) == 0
+def test_perf_prints_its_table_and_writes_perf_json(capsys, tmp_path):
+    assert main(["perf", "--out", str(tmp_path), "--trials", "1"]) == 0
+
     out = capsys.readouterr().out
-    for name in (
-        "registration_default_s",
-        "default_over_plain",
-        "step_ms_tracking",
-        "wall_s_per_simulated_s",
-    ):
-        assert name in out
+    figures = json.loads((tmp_path / "perf.json").read_text())
+    assert {"registration", "many", "first_call", "simulation"} <= set(figures)
+    assert "baseline" in out and "wrote" in out
 
 
 def test_help_shows_defaults_and_the_sampling_of_every(capsys):
