@@ -163,7 +163,7 @@ def _compare(args: argparse.Namespace) -> int:
     from tsmrpm_bench.compare import CompareError, compare_runs, summary
 
     try:
-        comparison = compare_runs(args.run_a, args.run_b)
+        comparison = compare_runs(args.run_a, args.run_b, args.rtol)
     except CompareError as error:
         print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
         return 2
@@ -337,6 +337,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     compare.add_argument("run_a", type=Path, help="a run folder (or its trials.csv)")
     compare.add_argument("run_b", type=Path, help="another run folder")
+    compare.add_argument(
+        "--rtol",
+        type=float,
+        default=0.0,
+        help="numeric cells within this relative difference count as equal (default: "
+        "%(default)s, identical to the last digit)",
+    )
     compare.set_defaults(handler=_compare)
 
     quality = commands.add_parser(

@@ -5,9 +5,12 @@ Rows are matched on (trial_id, method), each run read through :func:`rows.read_r
 folder written in an older row format compares with a new one. Every column both runs have
 but the timing ones (`trial.TIMING_COLUMNS`) is compared as the CSV holds it, so
 "identical" means identical to the last digit; a column only one run has is listed as added
-or removed, not counted as a difference. The figures are paired over the trials both runs
-have: per method the mean difference (B - A) of registration time, distortion (trials ok in
-both), overstretch and severing, with a 95% interval (normal approximation, 1.96 standard errors).
+or removed, not counted as a difference. With `rtol` > 0, numeric cells within that relative
+tolerance of each other count as equal (e.g. 1e-9 for a change that only reorders floating
+point sums); the largest relative difference of each column is reported either way. The
+figures are paired over the trials both runs have: per method the mean difference (B - A) of
+registration time, distortion (trials ok in both), overstretch and severing, with a 95%
+interval (normal approximation, 1.96 standard errors).
 """
 
 from __future__ import annotations
@@ -50,7 +53,10 @@ class Comparison:
     only_a, only_b : list of (trial_id, method)
         Rows one run has and the other lacks.
     differing : list of (trial_id, method, column, value_a, value_b)
-        Cells that differ, timing columns excepted.
+        Cells that differ (beyond `rtol`), timing columns excepted.
+    largest_relative : {column: float}
+        The largest relative difference of each numeric column's differing cells.
+    rtol : float
     added, removed : list of str
         Columns only B has, and only A has (not compared).
     figures : {method: {label: Difference}}
@@ -62,25 +68,35 @@ class Comparison:
     added: list[str] = field(default_factory=list)
     removed: list[str] = field(default_factory=list)
     figures: dict[str, dict[str, Difference]] = field(default_factory=dict)
+    largest_relative: dict[str, float] = field(default_factory=dict)
+    rtol: float = 0.0
 
     @property
     def identical(self) -> bool:
         return not (self.only_a or self.only_b or self.differing)
 
 
-def compare_runs(run_a: Path, run_b: Path) -> Comparison:
-    """Compare the trials.csv of two run folders (or two trials.csv files)."""
+def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
+    """Compare the trials.csv of two run folders (or two trials.csv files); numeric cells
+    within `rtol` of each other (relative) count as equal."""
+    if not (math.isfinite(rtol) and rtol >= 0):
+        raise CompareError(f"Expected `rtol` to be a finite number >= 0, got {rtol!r}.")
     columns_a, rows_a = _rows(Path(run_a))
     columns_b, rows_b = _rows(Path(run_b))
     common = sorted(rows_a.keys() & rows_b.keys())
     compared = [c for c in columns_a if c in columns_b and c not in TIMING_COLUMNS]
-    differing = [
-        (trial_id, method, column, rows_a[key].get(column, ""), rows_b[key].get(column, ""))
-        for key in common
-        for trial_id, method in [key]
-        for column in compared
-        if rows_a[key].get(column, "") != rows_b[key].get(column, "")
-    ]
+    differing, largest = [], {}
+    for key in common:
+        for column in compared:
+            a, b = rows_a[key].get(column, ""), rows_b[key].get(column, "")
+            if a == b:
+                continue
+            relative = _relative(a, b)
+            if relative is not None:
+                largest[column] = max(largest.get(column, 0.0), relative)
+                if relative <= rtol:
+                    continue
+            differing.append((*key, column, a, b))
     figures: dict[str, dict[str, Difference]] = {}
     for method in sorted({method for _, method in common}):
         keys = [key for key in common if key[1] == method]
@@ -104,14 +120,19 @@ def compare_runs(run_a: Path, run_b: Path) -> Comparison:
         added=[c for c in columns_b if c not in columns_a],
         removed=[c for c in columns_a if c not in columns_b],
         figures=figures,
+        largest_relative=largest,
+        rtol=rtol,
     )
 
 
 def summary(comparison: Comparison, run_a: Path, run_b: Path, listed: int = 20) -> str:
     """The comparison as text: identity first, then the differing cells, then the figures."""
     lines = [f"A = {run_a}", f"B = {run_b}"]
+    within = f" to a relative {comparison.rtol:g}" if comparison.rtol else ""
     if comparison.identical:
-        lines.append(f"rows identical apart from the timing columns ({', '.join(TIMING_COLUMNS)})")
+        lines.append(
+            f"rows identical{within} apart from the timing columns ({', '.join(TIMING_COLUMNS)})"
+        )
     else:
         lines.append("rows differ:")
         for name, keys in (("only in A", comparison.only_a), ("only in B", comparison.only_b)):
@@ -127,6 +148,9 @@ def summary(comparison: Comparison, run_a: Path, run_b: Path, listed: int = 20) 
                 lines.append(f"  {column}: differs in {len(trials)} states ({shown}{more})")
             for trial_id, method, column, a, b in comparison.differing[:listed]:
                 lines.append(f"    trial {trial_id} {method} {column}: {a!r} -> {b!r}")
+    if comparison.largest_relative:
+        cells = [f"{c} {v:.1e}" for c, v in sorted(comparison.largest_relative.items())]
+        lines.append("largest relative difference of the numeric cells: " + ", ".join(cells))
     for name, columns in (("added in B", comparison.added), ("removed in B", comparison.removed)):
         if columns:
             lines.append(f"columns {name} (not compared): {', '.join(columns)}")
@@ -159,6 +183,14 @@ def _number(text: str | None) -> bool:
         return text not in (None, "") and math.isfinite(float(text))
     except ValueError:
         return False
+
+
+def _relative(a: str, b: str) -> float | None:
+    """|a - b| / max(|a|, |b|) of two numeric cells; None unless both are finite numbers."""
+    if not (_number(a) and _number(b)):
+        return None
+    x, y = _value(a), _value(b)
+    return abs(x - y) / max(abs(x), abs(y)) if x != y else 0.0
 
 
 def _paired(deltas: list[float]) -> Difference:
