@@ -81,7 +81,7 @@ def test_a_method_from_a_plugin_file_runs_through_the_sweep_and_the_report(smoke
             )
     table = (out / "table1.md").read_text()
     assert "tps-rpm-clamped" in table
-    assert (out / "figures" / "final_tps-rpm-clamped.png").exists()
+    assert (out / "figures" / "final_shapes.png").exists()  # a panel per method, the plug-in too
 
 
 def test_a_plugin_module_by_name_and_an_unknown_one(monkeypatch):
