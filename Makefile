@@ -10,7 +10,7 @@ $(BIN)/python:
 
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[bench,test,dev]'
+	$(BIN)/python -m pip install --quiet -e '.[bench,dask,test,dev]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -78,11 +78,13 @@ def _load_config(name_or_path: str):
 
 def _run(args: argparse.Namespace) -> int:
     from tsmrpm_bench.config import ConfigError
-    from tsmrpm_bench.sweep import run_sweep, write_states
+    from tsmrpm_bench.sweep import write_states
 
     try:
         config = _load_config(args.config)
         ids = _trial_ids(args, config)
+        if args.scheduler is not None and args.executor != "dask":
+            raise ValueError("--scheduler needs --executor dask")
     except (ConfigError, ValueError) as error:
         print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
         return 2
@@ -91,15 +93,8 @@ def _run(args: argparse.Namespace) -> int:
         path = write_states(config, ids, args.out)
         print(f"{len(ids)} states x {methods} methods = {len(ids) * methods} trials; wrote {path}")
         return 0
-    print(
-        f"{args.config}: {len(ids)} states x {methods} methods, task {config.task}, "
-        f"{args.workers} workers -> {args.out}",
-        flush=True,
-    )
     try:
-        info = run_sweep(
-            config, args.out, ids, args.workers, resume=args.resume, progress=_Progress()
-        )
+        info = _sweep(args, config, ids)
     except (OSError, RuntimeError, ValueError) as error:
         print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
         return 2
@@ -110,6 +105,35 @@ def _run(args: argparse.Namespace) -> int:
         f"{info['wall_s']:.1f} s ({rate:.2f} states/s); wrote {args.out / 'trials.csv'}"
     )
     return 0
+
+
+def _sweep(args: argparse.Namespace, config, ids: list[int]) -> dict:
+    """The sweep of `_run` on the executor the options name; run.json's data."""
+    from tsmrpm_bench.sweep import run_sweep
+
+    workers = args.workers or os.cpu_count() or 1
+    head = f"{args.config}: {len(ids)} states x {len(config.methods)} methods, task {config.task}"
+    if args.executor == "process":
+        print(f"{head}, {workers} workers -> {args.out}", flush=True)
+        return run_sweep(
+            config, args.out, ids, workers, resume=args.resume, progress=_Progress(),
+            executor_info={"kind": "process", "workers": workers},
+        )  # fmt: skip
+    from tsmrpm_bench.cluster import dask_executor
+
+    with dask_executor(workers, args.scheduler, args.scheduler_timeout) as cluster:
+        where = f"at {args.scheduler}" if args.scheduler else "local"
+        # On another's cluster --workers only sets how many states are kept in flight.
+        workers = args.workers if args.scheduler and args.workers else cluster.workers
+        print(
+            f"{head}, Dask cluster {where} ({cluster.workers} worker threads) -> {args.out}",
+            flush=True,
+        )
+        return run_sweep(
+            config, args.out, ids, workers, resume=args.resume, progress=_Progress(),
+            executor_factory=cluster.make, worker_lost=cluster.worker_lost,
+            executor_info=cluster.info,
+        )  # fmt: skip
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -236,7 +260,34 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
     run.add_argument(
-        "--workers", type=_positive, default=os.cpu_count() or 1, help="worker processes"
+        "--workers",
+        type=_positive,
+        help=(
+            "worker processes of the local pool or the local Dask cluster (default: the CPU "
+            "count); with --scheduler, states kept in flight are twice this (default: the "
+            "cluster's worker threads)"
+        ),
+    )
+    run.add_argument(
+        "--executor",
+        choices=["process", "dask"],
+        default="process",
+        help="a local pool of processes (default), or a Dask cluster (needs the dask extra)",
+    )
+    run.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help=(
+            "with --executor dask: a running Dask scheduler to connect to, e.g. "
+            "tcp://10.0.0.5:8786 (default: start a local cluster of --workers processes)"
+        ),
+    )
+    run.add_argument(
+        "--scheduler-timeout",
+        type=_positive,
+        default=30,
+        metavar="SECONDS",
+        help="how long to wait for the scheduler to answer and for its first worker",
     )
     subset = run.add_mutually_exclusive_group()
     subset.add_argument("--trials", help="only these trial ids, e.g. 3,17,250")

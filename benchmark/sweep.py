@@ -4,9 +4,11 @@ Rows are appended to `OUT/rows.csv` (flushed) as each state finishes, so killing
 only the states in flight, and `resume=True` runs exactly the missing ones. At the end
 `OUT/trials.csv` holds every row sorted by (trial_id, method). The runner is written against
 `concurrent.futures.Executor`: it submits a picklable :class:`TrialRunner`, which builds its
-scene once per process, so any executor runs it; the default is a pool of spawned processes.
-A process pool's worker that dies takes its in-flight states with it: they are rerun one at a
-time in a fresh pool, and the one that kills its worker again becomes an error row.
+scene once per process, so any executor runs it; the default is a pool of spawned processes,
+and `tsmrpm_bench.cluster` gives a Dask cluster's. A worker that dies takes the states it held
+with it (a process pool's: all in flight; a Dask worker's: those it was running or had
+queued): nothing more is submitted until the others finish, then the lost states are rerun
+one at a time, and the one that kills its worker again becomes an error row.
 """
 
 from __future__ import annotations
@@ -41,6 +43,11 @@ _MAX_FRUITLESS_POOLS = 3
 def process_pool(workers: int) -> Executor:
     """The default executor: `workers` spawned processes, each with its own PyBullet client."""
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+def pool_broke(error: BaseException) -> bool:
+    """Whether `error`, from a process pool's future, says a worker process died."""
+    return isinstance(error, BrokenProcessPool)
 
 
 def write_states(config: BenchConfig, trial_ids: Iterable[int], out: Path) -> Path:
@@ -95,9 +102,15 @@ def run_sweep(
     resume: bool = False,
     executor_factory: Callable[[int], Executor] = process_pool,
     progress: Callable[[int, int], None] | None = None,
+    worker_lost: Callable[[BaseException], bool] = pool_broke,
+    executor_info: dict | None = None,
 ) -> dict:
     """Run every state in `trial_ids` not yet in OUT (all methods); returns run.json's data.
-    `executor_factory(workers)` makes the executor (any `concurrent.futures.Executor`)."""
+
+    `executor_factory(workers)` makes the executor (any `concurrent.futures.Executor`);
+    `worker_lost(error)` tells an exception that means the worker running a state died (the
+    state is rerun) from one the trial raised (which stops the sweep). `executor_info` is
+    recorded in run.json as "executor"."""
     out.mkdir(parents=True, exist_ok=True)
     started = time.time()
     rows_path = out / ROWS
@@ -119,11 +132,13 @@ def run_sweep(
         "workers": workers,
         "first_started": previous.get("first_started", previous.get("started", _now())),
         "started": _now(),
+        **({"executor": executor_info} if executor_info else {}),
         **environment(),
     }
     (out / RUN).write_text(json.dumps(info, indent=2) + "\n")
     try:
-        _run_all(todo, config, TrialRunner(config, demo), workers, executor_factory, log, progress)
+        runner = TrialRunner(config, demo)
+        _run_all(todo, config, runner, workers, executor_factory, worker_lost, log, progress)
     finally:
         log.close()
     wanted = set(trial_ids)
@@ -144,50 +159,77 @@ def run_sweep(
     return info
 
 
-def _run_all(todo, config, runner, workers, executor_factory, log, progress) -> None:
+def _run_all(todo, config, runner, workers, executor_factory, worker_lost, log, progress):
     total, finished = len(todo), 0
+
+    def record(rows: list[TrialRow]) -> None:
+        nonlocal finished
+        log.append(rows)
+        finished += 1
+        if progress:
+            progress(finished, total)
+
     pending = list(reversed(todo))  # popped from the end: ascending trial ids
-    suspects: list[int] = []  # states in flight when a worker died: rerun one at a time
-    fruitless = 0  # pools in a row that broke before finishing any state
+    suspects: list[int] = []  # states held by a worker that died: rerun one at a time
+    fruitless = 0  # rounds in a row that lost a worker before finishing any state
     while pending or suspects:
         alone = bool(suspects)
         queue = suspects if alone else pending
         executor = executor_factory(1 if alone else workers)
-        in_flight: dict[Future, int] = {}
-        try:
-            while queue or in_flight:
-                while queue and len(in_flight) < (1 if alone else 2 * workers):
+        before = finished
+        lost = _round(executor, queue, 1 if alone else 2 * workers, runner, worker_lost, record)
+        if not lost:
+            continue
+        fruitless = 1 if finished > before else fruitless + 1
+        if fruitless >= _MAX_FRUITLESS_POOLS:
+            raise RuntimeError(
+                f"workers died {fruitless} times in a row before finishing a trial; the "
+                "workers cannot run here (see their error above). Finished trials are "
+                "saved; fix the cause and run again with --resume."
+            )
+        if alone:  # it died again on its own: this state kills the physics
+            for trial_id in lost:
+                record(_crash_rows(trial_id, config))
+        else:
+            suspects.extend(sorted(lost, reverse=True))
+
+
+def _round(executor, queue, limit, runner, worker_lost, record) -> list[int]:
+    """Run states from the end of `queue` on `executor`, at most `limit` in flight, until it is
+    empty or a worker dies; then submit nothing more and let those in flight finish (on other
+    workers) or be lost too. Shuts `executor` down; returns the lost states."""
+    in_flight: dict[Future, int] = {}
+    lost: list[int] = []
+    try:
+        while (queue and not lost) or in_flight:
+            while queue and not lost and len(in_flight) < limit:
+                try:
                     future = executor.submit(runner, queue[-1])
-                    in_flight[future] = queue.pop()
-                done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
-                for future in done:
-                    rows = future.result()  # raises BrokenProcessPool if a worker died
-                    del in_flight[future]
-                    log.append(rows)
-                    finished, fruitless = finished + 1, 0
-                    if progress:
-                        progress(finished, total)
-        except BrokenProcessPool:
-            fruitless += 1
-            if fruitless >= _MAX_FRUITLESS_POOLS:
-                raise RuntimeError(
-                    f"{fruitless} worker pools in a row died before finishing a trial; the "
-                    "workers cannot run here (see their error above). Finished trials are "
-                    "saved; fix the cause and run again with --resume."
-                ) from None
-            lost = sorted(in_flight.values(), reverse=True)
-            if not lost:  # it broke before taking any state: blame the next one
-                lost = [queue.pop()]
-            if alone:  # it died again on its own: this state kills the physics
-                for trial_id in lost:
-                    log.append(_crash_rows(trial_id, config))
-                    finished += 1
-                    if progress:
-                        progress(finished, total)
-            else:
-                suspects.extend(lost)
-        finally:
-            executor.shutdown(wait=True, cancel_futures=True)
+                except Exception as error:
+                    if not worker_lost(error):
+                        raise
+                    if not in_flight:  # it broke before taking any state: blame the next one
+                        lost.append(queue.pop())
+                    break
+                in_flight[future] = queue.pop()
+            if not in_flight:
+                break
+            done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+            for future in done:
+                trial_id = in_flight.pop(future)
+                try:
+                    rows = future.result()
+                except Exception as error:
+                    if not worker_lost(error):
+                        raise
+                    lost.append(trial_id)
+                else:
+                    record(rows)
+    finally:
+        for future in in_flight:
+            future.cancel()
+        executor.shutdown(wait=True)
+    return lost
 
 
 def _crash_rows(trial_id: int, config: BenchConfig) -> list[TrialRow]:
