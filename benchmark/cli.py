@@ -98,6 +98,13 @@ def _run(args: argparse.Namespace) -> int:
     except (OSError, RuntimeError, ValueError) as error:
         print(f"tsmrpm-bench: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(
+            f"\ntsmrpm-bench: interrupted; the finished states are in {args.out / 'rows.csv'}, "
+            "run again with --resume to go on",
+            file=sys.stderr,
+        )
+        return 130
     statuses = ", ".join(f"{k} {v}" for k, v in sorted(info["statuses"].items()))
     rate = info["trials_run"] / info["wall_s"] if info["wall_s"] > 0 else 0.0
     print(

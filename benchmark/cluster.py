@@ -95,14 +95,24 @@ def dask_executor(
                     host="127.0.0.1",
                     dashboard_address=None,
                     silence_logs=logging.CRITICAL,
-                    scheduler_kwargs={"allowed_failures": 0},
+                    # No dashboard; its HTTP server (health checks) on a free loopback port.
+                    scheduler_kwargs={
+                        "allowed_failures": 0,
+                        "dashboard": False,
+                        "dashboard_address": "127.0.0.1:0",
+                    },
                 )
             )
             client = stack.enter_context(distributed.Client(cluster, set_as_default=False))
-            info = {"kind": "dask", "scheduler": "local", "workers": workers}
+            info = {
+                "kind": "dask",
+                "scheduler": "local",
+                "address": cluster.scheduler_address,
+                "workers": workers,
+            }
         else:
             client = stack.enter_context(_connect(distributed, address, timeout_s))
-            info = {"kind": "dask", "scheduler": address}
+            info = {"kind": "dask", "scheduler": address, "address": address}
         threads = _check_workers(client, address, timeout_s)
         info["worker_threads"] = threads
         yield DaskExecutor(
