@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 from tsmrpm_bench.assets import arm_urdf
+from tsmrpm_bench.sim.looks import URDF_FLAGS, color_urdf_body
 
 ARM_JOINTS = tuple(f"joint_{k}" for k in range(1, 7))
 TCP_LINK = "tcp"
@@ -31,36 +32,64 @@ class IKResult:
     error_m: float
 
 
+@dataclass(frozen=True)
+class _Layout:
+    """What an arm's URDF says of its joints, read from its first load in a process."""
+
+    links: dict[str, int]  # link name -> link index (the base is -1)
+    joints: list[int]
+    tcp: int
+    lower: np.ndarray
+    upper: np.ndarray
+    max_velocity: np.ndarray
+    link_count: int
+
+
+_LAYOUTS: dict[str, _Layout] = {}
+
+
+def _layout(client: int, body: int, path: str) -> _Layout:
+    if path not in _LAYOUTS:
+        links, names = {"base_link": -1}, {}
+        count = p.getNumJoints(body, physicsClientId=client)
+        for index in range(count):
+            info = p.getJointInfo(body, index, physicsClientId=client)
+            names[info[1].decode()] = names[info[12].decode()] = index
+            links[info[12].decode()] = index
+        joints = [names[name] for name in ARM_JOINTS]
+        infos = [p.getJointInfo(body, joint, physicsClientId=client) for joint in joints]
+        _LAYOUTS[path] = _Layout(
+            links=links,
+            joints=joints,
+            tcp=names[TCP_LINK],
+            lower=np.array([info[8] for info in infos]),
+            upper=np.array([info[9] for info in infos]),
+            max_velocity=np.array([info[11] for info in infos]),
+            link_count=count,
+        )
+    return _LAYOUTS[path]
+
+
 class Arm:
     """An arm body in one client, placed with its base at (x, y, yaw) on the table."""
 
     def __init__(self, client: int, base_xy_yaw: tuple[float, float, float]):
         self.client = client
         x, y, yaw = base_xy_yaw
+        path = arm_urdf()
         self.body = p.loadURDF(
-            arm_urdf(),
+            path,
             basePosition=[x, y, 0.0],
             baseOrientation=p.getQuaternionFromEuler([0.0, 0.0, yaw]),
             useFixedBase=True,
-            flags=p.URDF_USE_INERTIA_FROM_FILE,
+            flags=p.URDF_USE_INERTIA_FROM_FILE | URDF_FLAGS,
             physicsClientId=client,
         )
-        names = {}
-        lower, upper, velocity = [], [], []
-        for index in range(p.getNumJoints(self.body, physicsClientId=client)):
-            info = p.getJointInfo(self.body, index, physicsClientId=client)
-            names[info[1].decode()] = index
-            names[info[12].decode()] = index
-        self.joints = [names[name] for name in ARM_JOINTS]
-        for joint in self.joints:
-            info = p.getJointInfo(self.body, joint, physicsClientId=client)
-            lower.append(info[8])
-            upper.append(info[9])
-            velocity.append(info[11])
-        self.tcp = names[TCP_LINK]
-        self.lower, self.upper = np.array(lower), np.array(upper)
-        self.max_velocity = np.array(velocity)
-        for link in range(-1, p.getNumJoints(self.body, physicsClientId=client)):
+        layout = _layout(client, self.body, path)
+        color_urdf_body(client, self.body, path, layout.links)
+        self.joints, self.tcp = layout.joints, layout.tcp
+        self.lower, self.upper, self.max_velocity = layout.lower, layout.upper, layout.max_velocity
+        for link in range(-1, layout.link_count):
             p.setCollisionFilterGroupMask(self.body, link, 0, 0, physicsClientId=client)
             # Massless links are kinematic: gravity and the rope cannot move them.
             p.changeDynamics(self.body, link, mass=0.0, physicsClientId=client)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import pybullet as p
+from tsmrpm_bench.sim.looks import color_body
 
 from tsmrpm._validation import check_config_fields
 
@@ -34,17 +35,12 @@ class Cylinder:
         shape = p.createCollisionShape(
             p.GEOM_CYLINDER, radius=self.radius_m, height=self.height_m, physicsClientId=client
         )
-        visual = p.createVisualShape(
-            p.GEOM_CYLINDER,
-            radius=self.radius_m,
-            length=self.height_m,
-            rgbaColor=[0.1, 0.3, 0.9, 1.0],
-            physicsClientId=client,
-        )
-        return p.createMultiBody(
+        body = p.createMultiBody(
             0.0,
             shape,
-            visual,
+            -1,  # drawn by its collision shape (sim.looks)
             basePosition=[self.x_m, self.y_m, self.height_m / 2],
             physicsClientId=client,
         )
+        color_body(client, body, [-1], (0.1, 0.3, 0.9, 1.0))
+        return body

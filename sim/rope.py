@@ -14,9 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
+from tsmrpm_bench.sim.looks import color_body
 
 from tsmrpm._validation import check_config_fields
 from tsmrpm.rotations import frames_along
+
+ROPE_RGBA = (0.85, 0.1, 0.1, 1.0)
 
 
 @dataclass(frozen=True)
@@ -124,25 +127,16 @@ class Rope:
             collisionFrameOrientation=along_x,
             physicsClientId=client,
         )
-        visual = p.createVisualShape(
-            geometry,
-            radius=radius,
-            length=height,
-            visualFramePosition=[length / 2, 0, 0],
-            visualFrameOrientation=along_x,
-            rgbaColor=[0.85, 0.1, 0.1, 1.0],
-            physicsClientId=client,
-        )
         links = config.segments - 1
         body = p.createMultiBody(
             baseMass=config.segment_mass_kg,
             baseCollisionShapeIndex=collision,
-            baseVisualShapeIndex=visual,
+            baseVisualShapeIndex=-1,  # drawn by its collision shapes (sim.looks)
             basePosition=[0, 0, radius],
             baseInertialFramePosition=[length / 2, 0, 0],
             linkMasses=[config.segment_mass_kg] * links,
             linkCollisionShapeIndices=[collision] * links,
-            linkVisualShapeIndices=[visual] * links,
+            linkVisualShapeIndices=[-1] * links,
             linkPositions=[[length, 0, 0]] * links,
             linkOrientations=[[0, 0, 0, 1]] * links,
             linkInertialFramePositions=[[length / 2, 0, 0]] * links,
@@ -152,6 +146,7 @@ class Rope:
             linkJointAxis=[[0, 0, 1]] * links,
             physicsClientId=client,
         )
+        color_body(client, body, range(-1, links), ROPE_RGBA)
         rope = cls(client, body, config)
         rope._set_dynamics()
         return rope

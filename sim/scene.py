@@ -14,6 +14,7 @@ from tsmrpm_bench.assets import table_urdf
 from tsmrpm_bench.sim.arm import Arm
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.fixtures import Cylinder
+from tsmrpm_bench.sim.looks import URDF_FLAGS, color_urdf_body
 from tsmrpm_bench.sim.rope import Rope
 
 
@@ -67,7 +68,10 @@ class Scene:
             physicsClientId=client,
         )
         p.setGravity(0, 0, -9.81, physicsClientId=client)
-        p.loadURDF(table_urdf(), useFixedBase=True, physicsClientId=client)
+        table = p.loadURDF(
+            table_urdf(), useFixedBase=True, flags=URDF_FLAGS, physicsClientId=client
+        )
+        color_urdf_body(client, table, table_urdf(), {"table_top": -1})
         origin, rotation = root_frame(root_pose)
         arms = []
         for x, y, yaw in (config.root_arm_base, config.free_arm_base):

@@ -1,6 +1,7 @@
 """The arm and table URDFs load in PyBullet, hold still, and match the published kinematics."""
 
 import math
+import xml.etree.ElementTree as ElementTree
 
 import numpy as np
 import pybullet
@@ -175,3 +176,25 @@ def test_numpy_fk_at_zero_is_the_published_point():
     tool0, tcp = numpy_fk(np.zeros(6))
     np.testing.assert_allclose(tool0[:3, 3], [0.55, 0.0, 0.805], atol=1e-12)
     np.testing.assert_allclose(tcp[:3, 3], [0.65, 0.0, 0.805], atol=1e-12)
+
+
+def _shapes(element, tag):
+    """The (origin, geometry) of each <tag> of a URDF link, as text without whitespace."""
+    shapes = []
+    for shape in element.findall(tag):
+        origin = shape.find("origin")
+        geometry = shape.find("geometry")[0]
+        shapes.append(
+            (dict(origin.attrib) if origin is not None else {}, geometry.tag, geometry.attrib)
+        )
+    return shapes
+
+
+@pytest.mark.parametrize("path", [arm_urdf(), table_urdf()])
+def test_every_visual_is_the_collision_shape_it_colours(path):
+    # The scene draws bodies by their collision shapes, coloured by the <visual>s (sim.looks):
+    # each link's k-th <visual> must be its k-th <collision>.
+    links = ElementTree.parse(path).getroot().findall("link")
+    assert links
+    for link in links:
+        assert _shapes(link, "visual") == _shapes(link, "collision"), link.get("name")

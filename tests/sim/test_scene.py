@@ -57,3 +57,26 @@ def test_arms_stand_on_the_fixture_placed_at_the_root_pose():
 def test_sim_config_rejects_bad_values(settings, field):
     with pytest.raises(ValueError, match=rf"SimConfig\.{field}"):
         SimConfig(**settings)
+
+
+def test_every_body_is_drawn_in_its_colours():
+    # No body has visual shapes of its own: each is drawn by its collision shapes, coloured.
+    with Scene() as scene:
+        scene.build(
+            RopeState(0.0, 0.0, 0.0, 0.2, 90.0).nodes(),
+            (0.0, 0.0, 0.0),
+            fixtures=(Cylinder(0.3, 0.2, 0.02, 0.10),),
+        )
+        client = scene.client
+        colors = {
+            body: {shape[7] for shape in p.getVisualShapeData(body, physicsClientId=client)}
+            for body in range(p.getNumBodies(physicsClientId=client))
+        }
+        arms = {scene.root_arm.body, scene.free_arm.body}
+        shapes = p.getVisualShapeData(scene.free_arm.body, physicsClientId=client)
+        assert len(shapes) == 15  # the arm URDF's 15 shapes
+    yellow, grey, flange = (0.98, 0.78, 0.0, 1.0), (0.25, 0.25, 0.25, 1.0), (0.6, 0.6, 0.62, 1.0)
+    assert all(colors[arm] == {yellow, grey, flange} for arm in arms)
+    assert colors[scene.rope.body] == {(0.85, 0.1, 0.1, 1.0)}
+    assert {(0.55, 0.55, 0.52, 1.0)} in colors.values()  # the table
+    assert {(0.1, 0.3, 0.9, 1.0)} in colors.values()  # the shaft
