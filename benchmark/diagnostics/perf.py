@@ -45,20 +45,6 @@ def _median_seconds(call, repeats: int) -> float:
     return float(np.median(times))
 
 
-def registration_times(states: int = 20) -> dict:
-    """Median seconds per tps_rpm call (default and plain) over `states` grid states."""
-    train = TRAINING_STATE.nodes()
-    ids = np.linspace(0, len(PAPER_GRID) - 1, states).astype(int)
-    tests = [PAPER_GRID.state(int(i)).nodes() for i in ids]
-    default = np.median([_median_seconds(lambda t=t: tps_rpm(train, t), 1) for t in tests])
-    plain = np.median([_median_seconds(lambda t=t: tps_rpm(train, t, PLAIN), 1) for t in tests])
-    return {
-        "registration_default_s": float(default),
-        "registration_plain_s": float(plain),
-        "default_over_plain": float(default / plain),
-    }
-
-
 def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> dict:
     """Milliseconds per step executing TSM-RPM plans (both arms tracking by IK every tick),
     against stepping the same scene with the arms idle; and the cost of a rebuild."""
@@ -68,13 +54,12 @@ def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> di
         for trial in range(trials):
             state = PAPER_GRID.state(1000 * trial + 123)
             nodes = state.nodes()
-            root_pose = (state.p0_x_m, state.p0_y_m, np.radians(state.theta0_deg))
             plan = tsm_transfer(demo, nodes, 20).positions
             started = time.perf_counter()
-            result = execute(scene, nodes, root_pose, 20, plan)
+            result = execute(scene, nodes, state.root_pose, 20, plan)
             per_step.append((time.perf_counter() - started) / max(result.steps, 1))
             started = time.perf_counter()
-            scene.build(nodes, root_pose)
+            scene.build(nodes, state.root_pose)
             rebuild.append(time.perf_counter() - started)
             steps = result.steps
             started = time.perf_counter()
