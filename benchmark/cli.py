@@ -91,6 +91,16 @@ def _run(args: argparse.Namespace) -> int:
         path = write_states(config, ids, args.out)
         print(f"{len(ids)} states x {methods} methods = {len(ids) * methods} trials; wrote {path}")
         return 0
+    if args.resume:
+        from tsmrpm_bench.sweep import finished_states
+
+        done = len(set(ids) & finished_states(args.out, config))
+        if done:
+            print(
+                f"resuming {args.out}: {done} of {len(ids)} states already done, running the "
+                f"other {len(ids) - done}",
+                flush=True,
+            )
     try:
         info = _sweep(args, config, ids)
     except (OSError, RuntimeError, ValueError) as error:
@@ -122,7 +132,7 @@ def _sweep(args: argparse.Namespace, config, ids: list[int]) -> dict:
         print(f"{head}, {workers} workers -> {args.out}", flush=True)
         return run_sweep(
             config, args.out, ids, workers, resume=args.resume, progress=_Progress(),
-            executor_info={"kind": "process", "workers": workers},
+            executor_info={"kind": "process", "workers": workers}, command=_command(),
         )  # fmt: skip
     from tsmrpm_bench.cluster import dask_executor
 
@@ -137,8 +147,13 @@ def _sweep(args: argparse.Namespace, config, ids: list[int]) -> dict:
         return run_sweep(
             config, args.out, ids, workers, resume=args.resume, progress=_Progress(),
             executor_factory=cluster.make, worker_lost=cluster.worker_lost,
-            executor_info=cluster.info,
+            executor_info=cluster.info, command=_command(),
         )  # fmt: skip
+
+
+def _command() -> list[str]:
+    """The command line that started the run (for run.json: `report` quotes it to resume)."""
+    return ["tsmrpm-bench", *sys.argv[1:]]
 
 
 def _report(args: argparse.Namespace) -> int:

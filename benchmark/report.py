@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -377,12 +378,18 @@ def unfinished_message(out: Path, info: dict) -> str:
             done = int(sum(methods <= found for found in per_state))
         except RowsError:
             done = 0
-    command = info.get("command") or resume_command(out, info)
+    command = _resume(info["command"]) if info.get("command") else resume_command(out, info)
     return (
         f"{out} holds an unfinished run ({done} of {info.get('trials_requested', '?')} states "
         f"done; run.json has no `finished`). Resume it with\n  {command}\nor report the "
         f"rows it has so far, marked partial, with `tsmrpm-bench report --partial {out}`."
     )
+
+
+def _resume(command: list[str]) -> str:
+    """The run's own command line (run.json's), with --resume."""
+    words = [*command, *([] if "--resume" in command else ["--resume"])]
+    return " ".join(shlex.quote(word) for word in words)
 
 
 def resume_command(out: Path, info: dict) -> str:

@@ -104,6 +104,7 @@ def run_sweep(
     progress: Callable[[int, int], None] | None = None,
     worker_lost: Callable[[BaseException], bool] = pool_broke,
     executor_info: dict | None = None,
+    command: list[str] | None = None,
 ) -> dict:
     """Run every state in `trial_ids` not yet in OUT (all methods); returns run.json's data.
 
@@ -133,6 +134,7 @@ def run_sweep(
         "first_started": previous.get("first_started", previous.get("started", _now())),
         "started": _now(),
         **({"executor": executor_info} if executor_info else {}),
+        **({"command": command} if command else {}),
         **environment(),
     }
     (out / RUN).write_text(json.dumps(info, indent=2) + "\n")
@@ -236,6 +238,11 @@ def _crash_rows(trial_id: int, config: BenchConfig) -> list[TrialRow]:
     base = state_columns(trial_id, config, config.grid.state(trial_id))
     message = "the worker process died running this trial"
     return [TrialRow(**base, method=m, status="error", error=message) for m in config.methods]
+
+
+def finished_states(out: Path, config: BenchConfig) -> set[int]:
+    """The states of OUT's rows that every method of `config` has finished."""
+    return _finished_states(read_rows(Path(out) / ROWS), config.methods)
 
 
 def _finished_states(rows: list[dict], methods: tuple[str, ...]) -> set[int]:

@@ -215,6 +215,11 @@ def test_a_run_killed_with_sigkill_resumes_to_the_uninterrupted_rows(tmp_path, s
     assert result.returncode == 0, result.stderr
     info = json.loads((out / "run.json").read_text())
     assert info["trials_already_done"] >= 1
+    done = info["trials_already_done"]
+    assert f"{done} of {len(ids)} states already done, running the other {len(ids) - done}" in (
+        result.stdout
+    )
+    assert info["command"][:2] == ["tsmrpm-bench", "run"] and "--resume" in info["command"]
     assert info["trials_already_done"] + info["trials_run"] == len(ids)
     assert info["statuses"] == {"ok": len(ids) * len(METHODS)}
     header, rows = read_csv(out / "trials.csv")
@@ -255,7 +260,9 @@ def test_resuming_a_finished_run_runs_nothing(smoke_run, tmp_path, capsys):
     code = main(["run", "--config", str(SMOKE), "--out", str(out), "--resume"])
 
     assert code == 0
-    assert "ran 0 states" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "24 of 24 states already done, running the other 0" in printed
+    assert "ran 0 states" in printed
     assert (out / "rows.csv").read_bytes() == rows_before
     assert (out / "trials.csv").read_bytes() == trials_before
     info = json.loads((out / "run.json").read_text())
