@@ -378,7 +378,7 @@ def unfinished_message(out: Path, info: dict) -> str:
             done = int(sum(methods <= found for found in per_state))
         except RowsError:
             done = 0
-    command = _resume(info["command"]) if info.get("command") else resume_command(out, info)
+    command = _resume(info["command"], out) if info.get("command") else resume_command(out, info)
     return (
         f"{out} holds an unfinished run ({done} of {info.get('trials_requested', '?')} states "
         f"done; run.json has no `finished`). Resume it with\n  {command}\nor report the "
@@ -386,9 +386,17 @@ def unfinished_message(out: Path, info: dict) -> str:
     )
 
 
-def _resume(command: list[str]) -> str:
-    """The run's own command line (run.json's), with --resume."""
-    words = [*command, *([] if "--resume" in command else ["--resume"])]
+def _resume(command: list[str], out: Path) -> str:
+    """The run's own command line (run.json's) with --resume, writing into `out` (where the
+    folder is now, should it have been moved)."""
+    words = []
+    for word in command:
+        if words and words[-1] == "--out":
+            word = str(out)
+        elif word.startswith("--out="):
+            word = f"--out={out}"
+        words.append(word)
+    words += [] if "--resume" in words else ["--resume"]
     return " ".join(shlex.quote(word) for word in words)
 
 

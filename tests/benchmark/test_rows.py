@@ -60,7 +60,10 @@ def test_report_on_an_unfinished_run_gives_the_resume_command(smoke_run, tmp_pat
     assert main(["report", str(out)]) == 2
     err = capsys.readouterr().err
     assert "unfinished run (24 of 24 states done" in err
-    assert f"tsmrpm-bench run --config smoke --out {out} --resume" in err
+    # The run's own command line (run.json's), writing into the folder where it is now.
+    resume = next(line.strip() for line in err.splitlines() if line.startswith("  tsmrpm"))
+    assert resume.startswith("tsmrpm-bench run --config ") and "smoke.toml" in resume
+    assert f"--out {out}" in resume and resume.endswith("--resume")
     assert not (out / "table1.md").exists() and not list(out.glob(".report-*"))
 
     assert main(["report", "--partial", str(out)]) == 0
