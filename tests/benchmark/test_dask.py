@@ -6,11 +6,9 @@ The rows are checked against the smoke run of the local process pool (the sessio
 import json
 import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,8 +18,16 @@ from tsmrpm_bench.config import load_config
 from tsmrpm_bench.sweep import run_sweep
 from tsmrpm_bench.trial import TrialRunner
 
-from tests.benchmark.runs import CRASHING_TRIAL, REPO, SMOKE, CrashingRunner, bench, bench_command
-from tests.benchmark.test_sweep import METHODS, by_key, data_lines, key, read_csv, without_timing
+from tests.benchmark.runs import (
+    CRASHING_TRIAL,
+    REPO,
+    SMOKE,
+    CrashingRunner,
+    bench,
+    data_lines,
+    run_killed_after_rows,
+)
+from tests.benchmark.test_sweep import METHODS, by_key, key, read_csv, without_timing
 
 
 @pytest.fixture(scope="module")
@@ -94,24 +100,7 @@ def test_a_dask_run_killed_with_sigkill_resumes_on_dask_to_the_same_rows(tmp_pat
     out = tmp_path / "out"
     args = ["--config", str(SMOKE), "--out", str(out), "--trials", ",".join(map(str, ids))]
     args += ["--executor", "dask", "--workers", "2"]
-    process = subprocess.Popen(
-        bench_command(*args),
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,  # its own process group: the kill reaches the workers too
-    )
-    try:
-        deadline = time.monotonic() + 300
-        while data_lines(out / "rows.csv") < 2 and process.poll() is None:
-            assert time.monotonic() < deadline, "no rows within 300 s"
-            time.sleep(0.05)
-        assert process.poll() is None, "the run finished before it could be killed"
-        os.killpg(process.pid, signal.SIGKILL)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-        process.wait(timeout=60)
+    run_killed_after_rows(*args, out=out)
     killed_at = data_lines(out / "rows.csv")
     assert 2 <= killed_at < len(ids) * len(METHODS)
 

@@ -12,7 +12,6 @@ import re
 import shutil
 import signal
 import subprocess
-import time
 from concurrent.futures import ProcessPoolExecutor
 from datetime import datetime
 from pathlib import Path
@@ -23,7 +22,15 @@ from tsmrpm_bench.config import load_config
 from tsmrpm_bench.sweep import process_pool, run_sweep
 from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS, TIMING_COLUMNS
 
-from tests.benchmark.runs import CRASHING_TRIAL, REPO, SMOKE, CrashingRunner, bench, bench_command
+from tests.benchmark.runs import (
+    CRASHING_TRIAL,
+    REPO,
+    SMOKE,
+    CrashingRunner,
+    bench,
+    data_lines,
+    run_killed_after_rows,
+)
 
 SMOKE_STATES = 24
 METHODS = ("tps-rpm", "tsm-rpm")
@@ -177,35 +184,12 @@ def test_one_and_two_workers_give_identical_rows(tmp_path, smoke_rows):
         assert row == smoke_rows[row_key], row_key
 
 
-def data_lines(path: Path) -> int:
-    if not path.exists():
-        return 0
-    return max(path.read_bytes().count(b"\n") - 1, 0)
-
-
 def test_a_run_killed_with_sigkill_resumes_to_the_uninterrupted_rows(tmp_path, smoke_rows):
     ids = (234, 517, 1111, 2121, 4444, 6222)
     out = tmp_path / "out"
     args = ["--config", str(SMOKE), "--out", str(out), "--trials", ",".join(map(str, ids))]
-    process = subprocess.Popen(
-        bench_command(*args, "--workers", "1"),
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,  # its own process group: the kill reaches the workers too
-    )
-    try:
-        deadline = time.monotonic() + 300
-        while data_lines(out / "rows.csv") < 2 and process.poll() is None:
-            assert time.monotonic() < deadline, "no rows within 300 s"
-            time.sleep(0.05)
-        assert process.poll() is None, "the run finished before it could be killed"
-        os.killpg(process.pid, signal.SIGKILL)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-        process.wait(timeout=60)
-    assert process.returncode == -signal.SIGKILL
+    returncode = run_killed_after_rows(*args, "--workers", "1", out=out)
+    assert returncode == -signal.SIGKILL
     killed_at = data_lines(out / "rows.csv")
     assert 2 <= killed_at < len(ids) * len(METHODS)
     assert not (out / "trials.csv").exists()
