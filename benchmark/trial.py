@@ -14,7 +14,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 from tsmrpm_bench.config import BenchConfig
@@ -164,7 +164,7 @@ def run_state(
                 row = TrialRow(**base, method=method, status="error", error=_message(error))
                 outcome = TrialOutcome(row, observed, planned.plan, None)
         wall_s = time.perf_counter() - method_started + shared_s
-        outcomes.append(_with(outcome, wall_s=wall_s))
+        outcomes.append(replace(outcome, row=replace(outcome.row, wall_s=wall_s)))
     return outcomes
 
 
@@ -225,11 +225,6 @@ def _execute(
         error=error,
     )
     return TrialOutcome(row, observed, plan, result)
-
-
-def _with(outcome: TrialOutcome, **values) -> TrialOutcome:
-    row = TrialRow(**{**asdict(outcome.row), **values})
-    return TrialOutcome(row, outcome.observed, outcome.plan, outcome.execution)
 
 
 def state_columns(trial_id: int, config: BenchConfig, state: RopeState) -> dict:
