@@ -93,27 +93,37 @@ class Arm:
             p.setCollisionFilterGroupMask(self.body, link, 0, 0, physicsClientId=client)
             # Massless links are kinematic: gravity and the rope cannot move them.
             p.changeDynamics(self.body, link, mass=0.0, physicsClientId=client)
+        # The base is fixed: IK targets go into its COM frame by one transform, taken once.
+        self._base_inverse = p.invertTransform(
+            *p.getBasePositionAndOrientation(self.body, physicsClientId=client)
+        )
+        self._zero_velocities = [[0.0]] * len(self.joints)
         self.set_joints(HOME)
 
     def joint_positions(self) -> np.ndarray:
-        states = p.getJointStates(self.body, self.joints, physicsClientId=self.client)
-        return np.array([state[0] for state in states])
+        """The joints (6,) as last set: only :meth:`set_joints` moves a kinematic arm (a
+        physics step leaves them where they are)."""
+        return self._joints.copy()
 
     def set_joints(self, joints: np.ndarray) -> None:
+        self._joints = np.array(joints, dtype=float)
+        self._tcp = None
         p.resetJointStatesMultiDof(
             self.body,
             self.joints,
-            [[float(value)] for value in joints],
-            [[0.0]] * len(self.joints),
+            [[float(value)] for value in self._joints],
+            self._zero_velocities,
             physicsClientId=self.client,
         )
 
     def tcp_position(self) -> np.ndarray:
-        """World position (3,) of the TCP."""
-        state = p.getLinkState(
-            self.body, self.tcp, computeForwardKinematics=True, physicsClientId=self.client
-        )
-        return np.asarray(state[4])
+        """World position (3,) of the TCP (by FK, once per setting of the joints)."""
+        if self._tcp is None:
+            state = p.getLinkState(
+                self.body, self.tcp, computeForwardKinematics=True, physicsClientId=self.client
+            )
+            self._tcp = np.asarray(state[4])
+        return self._tcp.copy()
 
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and rotation (3, 3) of the TCP."""
@@ -125,19 +135,32 @@ class Arm:
 
     def solve(self, position: np.ndarray, yaw: float, refinements: int = 4) -> IKResult:
         """Joints putting the TCP at `position` pointing down at `yaw`, seeded with the current
-        joints; the result is clipped to the joint limits and its error measured by FK."""
-        client = self.client
-        seed = self.joint_positions()
-        target_orientation = _downward_quaternion(yaw)
+        joints; the result is clipped to the joint limits and its error measured by FK. The arm
+        is left where it was."""
+        seed = self._joints
+        joints, error = self._reach(position, yaw, refinements)
+        self.set_joints(seed)
+        return IKResult(joints=joints, error_m=error)
+
+    def step_towards(self, position: np.ndarray, yaw: float, max_step: np.ndarray) -> float:
+        """Move the joints one tick towards :meth:`solve`'s solution, each by at most
+        `max_step` (rad); the TCP's distance from `position` then (FK)."""
+        seed = self._joints
+        joints, error = self._reach(position, yaw)
+        moved = seed + np.clip(joints - seed, -max_step, max_step)
+        if not np.array_equal(moved, joints):  # else the arm is already there, error measured
+            self.set_joints(moved)
+            error = float(np.linalg.norm(self.tcp_position() - position))
+        return error
+
+    def _reach(self, position: np.ndarray, yaw: float, refinements: int = 4):
+        """IK from the current joints, refined up to `refinements` times: the joints (clipped
+        to the limits) and their FK error; the arm is left at those joints."""
         # With currentPositions given, PyBullet reads the target in the base's COM frame.
-        base_position, base_orientation = p.getBasePositionAndOrientation(
-            self.body, physicsClientId=client
-        )
-        inverse = p.invertTransform(base_position, base_orientation)
         local_position, local_orientation = p.multiplyTransforms(
-            *inverse, list(position), target_orientation
+            *self._base_inverse, list(position), _downward_quaternion(yaw)
         )
-        joints = seed
+        joints = self._joints
         for _ in range(refinements):
             solution = p.calculateInverseKinematics(
                 self.body,
@@ -148,15 +171,14 @@ class Arm:
                 jointDamping=[0.01] * len(self.joints),
                 maxNumIterations=100,
                 residualThreshold=1e-6,
-                physicsClientId=client,
+                physicsClientId=self.client,
             )
             joints = np.clip(np.asarray(solution[: len(self.joints)]), self.lower, self.upper)
             self.set_joints(joints)
             error = float(np.linalg.norm(self.tcp_position() - position))
             if error < 1e-5:
                 break
-        self.set_joints(seed)
-        return IKResult(joints=joints, error_m=error)
+        return joints, error
 
 
 def _downward_quaternion(yaw: float) -> list[float]:

@@ -215,11 +215,7 @@ class _Run:
 
     def track(self, arm: Arm, target: np.ndarray, yaw: float) -> float:
         """Move `arm` one tick towards (target, yaw) within its joint speed limits; FK error."""
-        solution = arm.solve(target, yaw)
-        current = arm.joint_positions()
-        limit = arm.max_velocity * self.scene.config.time_step_s
-        arm.set_joints(current + np.clip(solution.joints - current, -limit, limit))
-        error = float(np.linalg.norm(arm.tcp_position() - target))
+        error = arm.step_towards(target, yaw, arm.max_velocity * self.scene.config.time_step_s)
         self.ik_error = max(self.ik_error, error)
         return error
 

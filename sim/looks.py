@@ -1,9 +1,9 @@
 """What the scene's bodies look like, without visual shapes of their own.
 
 PyBullet draws a body that has no visual shapes with its collision shapes, in the GUI and in
-TinyRenderer alike. Every body of the scene draws that way: its visual shapes would repeat its
-collision shapes (the URDFs' do, the rope's and the shaft's did), and building them is half of
-building the rope and a third of loading an arm, once per trial. The colours are set on the
+TinyRenderer alike. The arms, the rope and the shaft draw that way: their visual shapes would
+repeat their collision shapes, and building them is half of building the rope and a third of
+loading an arm, once per trial. (The table keeps its visual box: it collides as a plane.) The colours are set on the
 drawn shapes instead; they change nothing in the physics.
 """
 

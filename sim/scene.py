@@ -14,7 +14,6 @@ from tsmrpm_bench.assets import table_urdf
 from tsmrpm_bench.sim.arm import Arm
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.fixtures import Cylinder
-from tsmrpm_bench.sim.looks import URDF_FLAGS, color_urdf_body
 from tsmrpm_bench.sim.rope import Rope
 
 
@@ -68,10 +67,8 @@ class Scene:
             physicsClientId=client,
         )
         p.setGravity(0, 0, -9.81, physicsClientId=client)
-        table = p.loadURDF(
-            table_urdf(), useFixedBase=True, flags=URDF_FLAGS, physicsClientId=client
-        )
-        color_urdf_body(client, table, table_urdf(), {"table_top": -1})
+        # The table collides as a plane and is drawn by its own visual box (assets/table).
+        p.loadURDF(table_urdf(), useFixedBase=True, physicsClientId=client)
         origin, rotation = root_frame(root_pose)
         arms = []
         for x, y, yaw in (config.root_arm_base, config.free_arm_base):

@@ -126,10 +126,25 @@ def test_arm_and_table_load_and_hold_still(client):
     q = np.array([s[0] for s in pybullet.getJointStates(arm, joints, physicsClientId=client)])
     assert np.all(np.isfinite(q))
     assert np.max(np.abs(q)) < 0.05
-    top = pybullet.getAABB(table, -1, physicsClientId=client)
-    assert top[1][2] == pytest.approx(0.0, abs=1e-3)
-    assert top[1][0] - top[0][0] == pytest.approx(1.2, abs=1e-2)
-    assert top[1][1] - top[0][1] == pytest.approx(1.2, abs=1e-2)
+    # The table collides as the plane z = 0 and is drawn as a 1.2 m x 1.2 m box below it.
+    (collision,) = pybullet.getCollisionShapeData(table, -1, physicsClientId=client)
+    assert collision[2] == pybullet.GEOM_PLANE
+    (visual,) = pybullet.getVisualShapeData(table, physicsClientId=client)
+    assert visual[2] == pybullet.GEOM_BOX
+    assert visual[3] == pytest.approx((1.2, 1.2, 0.04))
+    assert visual[5][2] + visual[3][2] / 2 == pytest.approx(0.0)
+    ball = pybullet.createMultiBody(
+        baseMass=0.01,
+        baseCollisionShapeIndex=pybullet.createCollisionShape(
+            pybullet.GEOM_SPHERE, radius=0.01, physicsClientId=client
+        ),
+        basePosition=[0.3, -0.2, 0.05],
+        physicsClientId=client,
+    )
+    for _ in range(240):
+        pybullet.stepSimulation(physicsClientId=client)
+    resting = pybullet.getBasePositionAndOrientation(ball, physicsClientId=client)[0]
+    assert resting[2] == pytest.approx(0.01, abs=1e-3)
 
 
 def test_fk_at_zero(client):
@@ -190,11 +205,11 @@ def _shapes(element, tag):
     return shapes
 
 
-@pytest.mark.parametrize("path", [arm_urdf(), table_urdf()])
-def test_every_visual_is_the_collision_shape_it_colours(path):
-    # The scene draws bodies by their collision shapes, coloured by the <visual>s (sim.looks):
-    # each link's k-th <visual> must be its k-th <collision>.
-    links = ElementTree.parse(path).getroot().findall("link")
+def test_every_visual_of_the_arm_is_the_collision_shape_it_colours():
+    # The scene draws the arms by their collision shapes, coloured by the <visual>s
+    # (sim.looks): each link's k-th <visual> must be its k-th <collision>. (The table is drawn
+    # by its visual box: it collides as a plane.)
+    links = ElementTree.parse(arm_urdf()).getroot().findall("link")
     assert links
     for link in links:
         assert _shapes(link, "visual") == _shapes(link, "collision"), link.get("name")
