@@ -60,7 +60,8 @@ def test_sim_config_rejects_bad_values(settings, field):
 
 
 def test_every_body_is_drawn_in_its_colours():
-    # No body has visual shapes of its own: each is drawn by its collision shapes, coloured.
+    # No body but the table has visual shapes of its own: each is drawn by its collision
+    # shapes, coloured; the table, which collides as a plane, by its visual box.
     with Scene() as scene:
         scene.build(
             RopeState(0.0, 0.0, 0.0, 0.2, 90.0).nodes(),
@@ -78,5 +79,6 @@ def test_every_body_is_drawn_in_its_colours():
     yellow, grey, flange = (0.98, 0.78, 0.0, 1.0), (0.25, 0.25, 0.25, 1.0), (0.6, 0.6, 0.62, 1.0)
     assert all(colors[arm] == {yellow, grey, flange} for arm in arms)
     assert colors[scene.rope.body] == {(0.85, 0.1, 0.1, 1.0)}
-    assert {(0.55, 0.55, 0.52, 1.0)} in colors.values()  # the table
+    (table,) = colors[0]  # loaded first; the URDF's colour, in single precision
+    assert table == pytest.approx((0.55, 0.55, 0.52, 1.0), abs=1e-7)
     assert {(0.1, 0.3, 0.9, 1.0)} in colors.values()  # the shaft
