@@ -116,6 +116,7 @@ class Rope:
         self.client = client
         self.body = body
         self.config = config
+        self._links = list(range(config.segments - 1))
 
     @classmethod
     def create(cls, client: int, config: RopeConfig = RopeConfig()) -> Rope:
@@ -240,18 +241,20 @@ class Rope:
         from one read of the link states."""
         client, length = self.client, self.config.segment_length_m
         com, orientation = p.getBasePositionAndOrientation(self.body, physicsClientId=client)
-        base_axis = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)[:, 0]
         states = p.getLinkStates(
             self.body,
-            list(range(self.config.segments - 1)),
+            self._links,
             computeLinkVelocity=True,
             computeForwardKinematics=True,
             physicsClientId=client,
         )
-        frames = np.array([state[4] for state in states])
-        last_axis = np.asarray(p.getMatrixFromQuaternion(states[-1][5])).reshape(3, 3)[:, 0]
-        root = np.asarray(com) - base_axis * length / 2
-        nodes = np.vstack([root, frames, frames[-1] + last_axis * length])
+        nodes = np.empty((self.config.segments + 1, 3))
+        nodes[1:-1] = [state[4] for state in states]
+        # A segment's x axis is the first column of its rotation matrix (row-major).
+        base_axis = np.array(p.getMatrixFromQuaternion(orientation)[0::3])
+        last_axis = np.array(p.getMatrixFromQuaternion(states[-1][5])[0::3])
+        nodes[0] = np.asarray(com) - base_axis * length / 2
+        nodes[-1] = nodes[-2] + last_axis * length
         velocities = np.array(
             [p.getBaseVelocity(self.body, physicsClientId=client)[0]]
             + [state[6] for state in states]
