@@ -12,15 +12,20 @@ tolerance of each other count as equal (e.g. 1e-9 for a change that only reorder
 point sums); the largest relative difference of each column is reported either way. The
 figures are paired over the trials both runs have: per method the mean difference (B - A) of
 registration time, distortion (trials ok in both), overstretch and severing, with a 95%
-interval (normal approximation, 1.96 standard errors).
+interval (normal approximation, 1.96 standard errors), and for the continuous figures the
+p-value of a two-sample Kolmogorov-Smirnov test of their distributions in A and in B. A change
+meant to move rows without moving results (a cheaper contact model, say) is judged by the
+latter: chaotic trials (a rope pulled until it severs) differ trial by trial for any nudge,
+while their distribution should not.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from scipy import stats
 from tsmrpm_bench.rows import RowsError, read_rows
 from tsmrpm_bench.trial import TIMING_COLUMNS
 
@@ -31,6 +36,7 @@ FIGURES = (
     ("overstretched", "overstretched (%)", 1e2),
     ("severed", "severed (%)", 1e2),
 )
+RATES = ("overstretched", "severed")  # booleans: compared by their paired difference only
 
 
 class CompareError(ValueError):
@@ -39,11 +45,14 @@ class CompareError(ValueError):
 
 @dataclass(frozen=True)
 class Difference:
-    """Mean paired difference (B - A) of a figure with its 95% half-width, over n trials."""
+    """Mean paired difference (B - A) of a figure with its 95% half-width, over n trials, and
+    for a continuous figure the p-value of the two-sample Kolmogorov-Smirnov test of its
+    distributions in A and in B over the same trials (None for a rate)."""
 
     mean: float
     half_width: float
     n: int
+    ks_pvalue: float | None = None
 
 
 @dataclass(frozen=True)
@@ -113,12 +122,17 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
                 continue
             if column.endswith("distortion_m2"):
                 pairs = [(a, b) for a, b in pairs if a["status"] == b["status"] == "ok"]
-            deltas = [
-                scale * (_value(b[column]) - _value(a[column]))
+            values = [
+                (scale * _value(a[column]), scale * _value(b[column]))
                 for a, b in pairs
                 if _number(a.get(column)) and _number(b.get(column))
             ]
-            figures[method][label] = _paired(deltas)
+            difference = _paired([b - a for a, b in values])
+            if column not in RATES and len(values) > 1:
+                a_values, b_values = zip(*values, strict=True)
+                ks_pvalue = float(stats.ks_2samp(a_values, b_values).pvalue)
+                difference = replace(difference, ks_pvalue=ks_pvalue)
+            figures[method][label] = difference
     return Comparison(
         only_a=sorted(rows_a.keys() - rows_b.keys()),
         only_b=sorted(rows_b.keys() - rows_a.keys()),
@@ -168,10 +182,15 @@ def summary(comparison: Comparison, run_a: Path, run_b: Path, listed: int = 20) 
     for name, columns in (("added in B", comparison.added), ("removed in B", comparison.removed)):
         if columns:
             lines.append(f"columns {name} (not compared): {', '.join(columns)}")
-    lines.append("Table I figures, B - A (mean over paired trials, 95% interval):")
+    lines.append(
+        "Table I figures, B - A (mean over paired trials, 95% interval; KS: p of the "
+        "two-sample Kolmogorov-Smirnov test of the distributions):"
+    )
     for method, figures in comparison.figures.items():
         cells = [
-            f"{label} {d.mean:+.4g} ± {d.half_width:.2g} (n={d.n})" for label, d in figures.items()
+            f"{label} {d.mean:+.4g} ± {d.half_width:.2g} (n={d.n}"
+            + (f", KS p={d.ks_pvalue:.2g})" if d.ks_pvalue is not None else ")")
+            for label, d in figures.items()
         ]
         lines.append(f"  {method}: " + "; ".join(cells))
     return "\n".join(lines)

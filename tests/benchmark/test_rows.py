@@ -69,3 +69,26 @@ def test_report_on_an_unfinished_run_gives_the_resume_command(smoke_run, tmp_pat
     assert main(["report", "--partial", str(out)]) == 0
     assert "PARTIAL" in (out / "table1.md").read_text()
     assert (out / "report.md").read_text().startswith("# Benchmark report (partial)")
+
+
+def test_compare_tests_the_distributions_of_the_continuous_figures(smoke_run, tmp_path):
+    from tsmrpm_bench.compare import compare_runs
+
+    columns, rows = read_rows(smoke_run[0])
+    (tmp_path / "moved").mkdir()
+    with (tmp_path / "moved" / "trials.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=columns)
+        writer.writeheader()
+        for row in rows:
+            if row["distortion_m2"]:  # every distortion larger than any of the run's
+                row["distortion_m2"] = repr(float(row["distortion_m2"]) + 1.0)
+            writer.writerow(row)
+
+    same = compare_runs(smoke_run[0], smoke_run[0]).figures
+    moved = compare_runs(smoke_run[0], tmp_path / "moved").figures
+
+    for method in same:
+        assert same[method]["distortion (1e-5 m^2)"].ks_pvalue == 1.0
+        assert moved[method]["distortion (1e-5 m^2)"].ks_pvalue < 1e-3
+        assert moved[method]["paper's distortion (1e-5 m^2)"].ks_pvalue == 1.0
+        assert moved[method]["overstretched (%)"].ks_pvalue is None  # a rate: paired only
