@@ -331,20 +331,29 @@ def _round(executor, queue, limit, runner, worker_lost, record) -> tuple[list[in
     finally:
         for future in in_flight:
             future.cancel()
-        with _interrupts_held():  # a second Ctrl-C must not break the orderly stop
+        # A second Ctrl-C must not break the orderly stop; a first one that arrives while a
+        # round that ended otherwise shuts down is delivered once it has, not lost.
+        with _interrupts_held() as arrived:
             executor.shutdown(wait=True)
+    if arrived:
+        signal.raise_signal(arrived[0])
     return lost, why
 
 
 @contextmanager
-def _interrupts_held() -> Iterator[None]:
-    """SIGINT and SIGTERM ignored for the block (in the main thread; elsewhere as they are)."""
+def _interrupts_held() -> Iterator[list[int]]:
+    """SIGINT and SIGTERM held for the block (in the main thread; elsewhere as they are):
+    yields the list of those that arrived meanwhile."""
+    arrived: list[int] = []
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield arrived
         return
-    held = {number: signal.signal(number, signal.SIG_IGN) for number in _STOP_SIGNALS}
+    held = {
+        number: signal.signal(number, lambda number, _frame: arrived.append(number))
+        for number in _STOP_SIGNALS
+    }
     try:
-        yield
+        yield arrived
     finally:
         for number, handler in held.items():
             signal.signal(number, handler)

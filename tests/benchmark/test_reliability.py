@@ -9,11 +9,13 @@ import shutil
 import signal
 import subprocess
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import load_config
+from tsmrpm_bench.sweep import _round
 from tsmrpm_bench.trial import SETTING_COLUMNS, STATE_COLUMNS
 
 from tests.benchmark.runs import REPO, SMOKE, bench, bench_command, data_lines
@@ -337,6 +339,26 @@ def test_no_worker_outlives_a_killed_run(executor, tmp_path):
     for child in survivors:
         os.kill(child, signal.SIGKILL)
     assert not survivors
+
+
+class _InterruptedWhileShuttingDown(ThreadPoolExecutor):
+    """An executor that receives Ctrl-C while it shuts down (as when a round ends)."""
+
+    def shutdown(self, wait=True, **kwargs):
+        super().shutdown(wait=wait, **kwargs)
+        os.kill(os.getpid(), signal.SIGINT)
+
+
+def test_a_ctrl_c_while_a_round_shuts_down_is_delivered_not_lost():
+    recorded = []
+
+    with pytest.raises(KeyboardInterrupt):
+        _round(
+            _InterruptedWhileShuttingDown(2), [2, 1], 2, lambda t: [t], lambda e: False,
+            recorded.append,
+        )  # fmt: skip
+
+    assert sorted(recorded) == [[1], [2]]  # the states in flight finished first
 
 
 @pytest.mark.parametrize(("sent", "status", "word"), [
