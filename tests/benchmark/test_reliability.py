@@ -304,6 +304,10 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _default_ctrl_c() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _started_with_workers(out: Path, *args: str) -> tuple[subprocess.Popen, list[int]]:
     """A paper run on 2 workers that has written rows; its process and its children."""
     process = subprocess.Popen(
@@ -313,6 +317,9 @@ def _started_with_workers(out: Path, *args: str) -> tuple[subprocess.Popen, list
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        # As from a terminal: a shell without job control starts `make test &` with Ctrl-C
+        # ignored, which its children would inherit.
+        preexec_fn=_default_ctrl_c,
     )
     deadline = time.monotonic() + 300
     while data_lines(out / "rows.csv") < 4:
@@ -341,6 +348,15 @@ def test_no_worker_outlives_a_killed_run(executor, tmp_path):
     assert not survivors
 
 
+@pytest.fixture
+def ctrl_c_raises():
+    """Ctrl-C raising KeyboardInterrupt in this process, as in a terminal, whatever it
+    inherited."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 class _InterruptedWhileShuttingDown(ThreadPoolExecutor):
     """An executor that receives Ctrl-C while it shuts down (as when a round ends)."""
 
@@ -349,7 +365,7 @@ class _InterruptedWhileShuttingDown(ThreadPoolExecutor):
         os.kill(os.getpid(), signal.SIGINT)
 
 
-def test_a_ctrl_c_while_a_round_shuts_down_is_delivered_not_lost():
+def test_a_ctrl_c_while_a_round_shuts_down_is_delivered_not_lost(ctrl_c_raises):
     recorded = []
 
     with pytest.raises(KeyboardInterrupt):
