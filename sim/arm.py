@@ -100,12 +100,9 @@ class Arm:
         self._zero_velocities = [[0.0]] * len(self.joints)
         self.set_joints(HOME)
 
-    def joint_positions(self) -> np.ndarray:
-        """The joints (6,) as last set: only :meth:`set_joints` moves a kinematic arm (a
-        physics step leaves them where they are)."""
-        return self._joints.copy()
-
     def set_joints(self, joints: np.ndarray) -> None:
+        # Only this moves a kinematic arm (a physics step leaves its joints where they are),
+        # so the joints and the TCP are remembered here, the TCP once it is asked for.
         self._joints = np.array(joints, dtype=float)
         self._tcp = None
         p.resetJointStatesMultiDof(
