@@ -193,10 +193,9 @@ class _Run:
         self.distances.append(distance)
         nodes, speed = scene.rope.nodes_and_speed()
         self.nodes = nodes
-        if not np.isfinite(nodes).all():
+        if not np.all(np.isfinite(nodes)):
             return "rope state is not finite"
-        steps = nodes[1:] - nodes[:-1]
-        lengths = np.sqrt((steps * steps).sum(axis=1))
+        lengths = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
         length_error = np.abs(lengths - config.rope.segment_length_m).max()
         if length_error > _SEGMENT_TOLERANCE_M:
             return f"segment length off by {length_error:.4f} m"
