@@ -75,12 +75,9 @@ class Arm:
 
     def __init__(self, client: int, base_xy_yaw: tuple[float, float, float]):
         self.client = client
-        x, y, yaw = base_xy_yaw
         path = arm_urdf()
         self.body = p.loadURDF(
             path,
-            basePosition=[x, y, 0.0],
-            baseOrientation=p.getQuaternionFromEuler([0.0, 0.0, yaw]),
             useFixedBase=True,
             flags=p.URDF_USE_INERTIA_FROM_FILE | URDF_FLAGS,
             physicsClientId=client,
@@ -93,11 +90,23 @@ class Arm:
             p.setCollisionFilterGroupMask(self.body, link, 0, 0, physicsClientId=client)
             # Massless links are kinematic: gravity and the rope cannot move them.
             p.changeDynamics(self.body, link, mass=0.0, physicsClientId=client)
-        # The base is fixed: IK targets go into its COM frame by one transform, taken once.
-        self._base_inverse = p.invertTransform(
-            *p.getBasePositionAndOrientation(self.body, physicsClientId=client)
-        )
+        # PyBullet places a base by its centre of mass: the URDF's inertial frame of base_link.
+        self._base_inertial = p.getDynamicsInfo(self.body, -1, physicsClientId=client)[3:5]
         self._zero_velocities = [[0.0]] * len(self.joints)
+        self.place(base_xy_yaw)
+
+    def place(self, base_xy_yaw: tuple[float, float, float]) -> None:
+        """Stand the base at (x, y, yaw) on the table, with the joints at HOME and at rest."""
+        x, y, yaw = base_xy_yaw
+        com = p.multiplyTransforms(
+            [x, y, 0.0], p.getQuaternionFromEuler([0.0, 0.0, yaw]), *self._base_inertial
+        )
+        p.resetBasePositionAndOrientation(self.body, *com, physicsClientId=self.client)
+        # The base stays put until the next placing: IK targets go into its COM frame by one
+        # transform, taken here.
+        self._base_inverse = p.invertTransform(
+            *p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        )
         self.set_joints(HOME)
 
     def set_joints(self, joints: np.ndarray) -> None:

@@ -219,6 +219,11 @@ class Rope:
                 f"Expected `nodes` spaced by {self.config.segment_length_m} m, got segment "
                 f"lengths from {lengths.min():.6f} to {lengths.max():.6f} m."
             )
+        # Re-adding each segment to the collision world drops its contact points and their
+        # warm-started impulses (group and mask are PyBullet's for a dynamic link), so a placed
+        # rope carries nothing of where it was.
+        for link in range(-1, self.config.segments - 1):
+            p.setCollisionFilterGroupMask(self.body, link, 1, -1, physicsClientId=self.client)
         frames = frames_along(steps / lengths[:, None])  # (segments, 3, 3), x along a segment
         rotations = Rotation.from_matrix(frames)
         com = nodes[0] + frames[0][:, 0] * self.config.segment_length_m / 2

@@ -1,9 +1,11 @@
 """The dual-arm rope scene: one PyBullet client owning a table, two arms, the rope and fixtures.
 
-Every trial rebuilds the world (`resetSimulation`, then the same loads in the same order):
-it costs about 20 ms against seconds of simulated motion, leaves no constraint, motor target
-or velocity behind, and makes a trial bit-identical whether it runs first or after others, in
-this process or a fresh one.
+The first trial builds the world. Every later one removes the grasp constraints, places the
+arms and the rope anew and stands its fixtures (keeping them when they are the same), in
+about 1.5 ms against seconds of simulated motion. Placing the rope also drops its contact
+points, the one thing a step remembers, and every trial goes through the same placing, the
+first too: so a trial is bit-identical whether it runs first or after others, in this process
+or a fresh one (tested).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ class Scene:
         self.root_arm: Arm | None = None
         self.free_arm: Arm | None = None
         self.fixtures: list[int] = []
+        self._standing: tuple[Cylinder, ...] = ()  # what the bodies in `fixtures` stand for
 
     def __enter__(self) -> Scene:
         return self
@@ -55,8 +58,28 @@ class Scene:
         root_pose: tuple[float, float, float],
         fixtures: tuple[Cylinder, ...] = (),
     ) -> None:
-        """Rebuild the world for one trial: the rope on `nodes` (root first, on the table),
-        the arms on the fixture placed at `root_pose` (x, y, theta0), and `fixtures`."""
+        """Set the world up for one trial: the rope on `nodes` (root first, on the table), the
+        arms on the fixture placed at `root_pose` (x, y, theta0), and `fixtures`."""
+        client, config = self.client, self.config
+        if self.rope is None:
+            self._load()
+        for index in reversed(range(p.getNumConstraints(physicsClientId=client))):
+            constraint = p.getConstraintUniqueId(index, physicsClientId=client)
+            p.removeConstraint(constraint, physicsClientId=client)  # the last trial's grasps
+        origin, rotation = root_frame(root_pose)
+        arms = (self.root_arm, config.root_arm_base), (self.free_arm, config.free_arm_base)
+        for arm, (x, y, yaw) in arms:
+            bx, by = origin + rotation @ [x, y]
+            arm.place((bx, by, root_pose[2] + yaw))
+        if fixtures != self._standing:
+            for body in self.fixtures:
+                p.removeBody(body, physicsClientId=client)
+            self.fixtures = [fixture.add(client) for fixture in fixtures]
+            self._standing = fixtures
+        self.rope.place(nodes)
+
+    def _load(self) -> None:
+        """The world's settings and what every trial has: the table, the two arms, the rope."""
         client, config = self.client, self.config
         p.resetSimulation(physicsClientId=client)
         p.setPhysicsEngineParameter(
@@ -69,15 +92,9 @@ class Scene:
         p.setGravity(0, 0, -9.81, physicsClientId=client)
         # The table collides as a plane and is drawn by its own visual box (assets/table).
         p.loadURDF(table_urdf(), useFixedBase=True, physicsClientId=client)
-        origin, rotation = root_frame(root_pose)
-        arms = []
-        for x, y, yaw in (config.root_arm_base, config.free_arm_base):
-            bx, by = origin + rotation @ [x, y]
-            arms.append(Arm(client, (bx, by, root_pose[2] + yaw)))
-        self.root_arm, self.free_arm = arms
-        self.fixtures = [fixture.add(client) for fixture in fixtures]
-        self.rope = Rope.create(client, config.rope)
-        self.rope.place(nodes)
+        self.root_arm, self.free_arm = Arm(client, (0.0, 0.0, 0.0)), Arm(client, (0.0, 0.0, 0.0))
+        self.fixtures, self._standing = [], ()
+        self.rope = Rope.create(client, self.config.rope)
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.client)
