@@ -7,6 +7,7 @@ rope, the table or each other, and hold the rope only through grasp constraints.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,10 +99,19 @@ class Arm:
     def place(self, base_xy_yaw: tuple[float, float, float]) -> None:
         """Stand the base at (x, y, yaw) on the table, with the joints at HOME and at rest."""
         x, y, yaw = base_xy_yaw
-        com = p.multiplyTransforms(
-            [x, y, 0.0], p.getQuaternionFromEuler([0.0, 0.0, yaw]), *self._base_inertial
+        # As loadURDF places a base, so that a placed arm is where a fresh load would put it,
+        # bit for bit: the COM frame in double precision (PyBullet's multiplyTransforms rounds
+        # to single), its orientation through a rotation matrix and back.
+        orientation = p.getQuaternionFromEuler([0.0, 0.0, yaw])
+        rotation = np.reshape(p.getMatrixFromQuaternion(orientation), (3, 3))
+        inertial_position, inertial_orientation = self._base_inertial
+        inertial_rotation = np.reshape(p.getMatrixFromQuaternion(inertial_orientation), (3, 3))
+        p.resetBasePositionAndOrientation(
+            self.body,
+            list(np.array([x, y, 0.0]) + rotation @ inertial_position),
+            _bullet_quaternion(rotation @ inertial_rotation),
+            physicsClientId=self.client,
         )
-        p.resetBasePositionAndOrientation(self.body, *com, physicsClientId=self.client)
         # The base stays put until the next placing: IK targets go into its COM frame by one
         # transform, taken here.
         self._base_inverse = p.invertTransform(
@@ -185,6 +195,32 @@ class Arm:
             if error < 1e-5:
                 break
         return joints, error
+
+
+def _bullet_quaternion(matrix: np.ndarray) -> list[float]:
+    """(x, y, z, w) of a rotation matrix, computed as Bullet's btMatrix3x3::getRotation does."""
+    m = matrix.tolist()
+    quaternion = [0.0] * 4
+    trace = m[0][0] + m[1][1] + m[2][2]
+    if trace > 0.0:
+        s = math.sqrt(trace + 1.0)
+        quaternion[3] = s * 0.5
+        s = 0.5 / s
+        quaternion[0] = (m[2][1] - m[1][2]) * s
+        quaternion[1] = (m[0][2] - m[2][0]) * s
+        quaternion[2] = (m[1][0] - m[0][1]) * s
+    else:
+        # The largest diagonal element, ties broken as Bullet breaks them.
+        bigger = m[1][1] if m[0][0] < m[1][1] else m[0][0]
+        i = 2 if bigger < m[2][2] else (1 if m[0][0] < m[1][1] else 0)
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = math.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
+        quaternion[i] = s * 0.5
+        s = 0.5 / s
+        quaternion[3] = (m[k][j] - m[j][k]) * s
+        quaternion[j] = (m[j][i] + m[i][j]) * s
+        quaternion[k] = (m[k][i] + m[i][k]) * s
+    return quaternion
 
 
 def _downward_quaternion(yaw: float) -> list[float]:
