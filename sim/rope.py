@@ -9,6 +9,7 @@ as friction-like bending resistance, at a higher step cost.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -253,15 +254,20 @@ class Rope:
             computeForwardKinematics=True,
             physicsClientId=client,
         )
-        nodes = np.empty((self.config.segments + 1, 3))
-        nodes[1:-1] = [state[4] for state in states]
-        # A segment's x axis is the first column of its rotation matrix (row-major).
-        base_axis = np.array(p.getMatrixFromQuaternion(orientation)[0::3])
-        last_axis = np.array(p.getMatrixFromQuaternion(states[-1][5])[0::3])
-        nodes[0] = np.asarray(com) - base_axis * length / 2
-        nodes[-1] = nodes[-2] + last_axis * length
-        velocities = np.array(
-            [p.getBaseVelocity(self.body, physicsClientId=client)[0]]
-            + [state[6] for state in states]
+        # In plain floats: a tick reads this, and NumPy's per-call cost on 3-vectors would be
+        # most of it. A segment's x axis is the first column of its rotation matrix.
+        base_axis = p.getMatrixFromQuaternion(orientation)[0::3]
+        last_position, last_orientation = states[-1][4:6]
+        last_axis = p.getMatrixFromQuaternion(last_orientation)[0::3]
+        nodes = np.array(
+            [
+                [c - a * length / 2 for c, a in zip(com, base_axis, strict=True)],
+                *(state[4] for state in states),
+                [e + a * length for e, a in zip(last_position, last_axis, strict=True)],
+            ]
         )
-        return nodes, float(np.sqrt((velocities**2).sum(axis=1).max()))
+        base_velocity = p.getBaseVelocity(self.body, physicsClientId=client)[0]
+        squared = max(
+            x * x + y * y + z * z for x, y, z in (base_velocity, *(state[6] for state in states))
+        )
+        return nodes, math.sqrt(squared)
