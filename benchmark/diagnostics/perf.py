@@ -47,9 +47,10 @@ def _median_seconds(call, repeats: int) -> float:
 
 def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> dict:
     """Milliseconds per step executing TSM-RPM plans (both arms tracking by IK every tick),
-    against stepping the same scene with the arms idle; and the cost of a rebuild."""
+    against stepping the same scene with the arms idle; and the cost of setting a trial up
+    (`Scene.build` in a scene that has run trials)."""
     demo = straightening_demo()
-    per_step, idle_per_step, rebuild = [], [], []
+    per_step, idle_per_step, build = [], [], []
     with Scene(config) as scene:
         for trial in range(trials):
             state = PAPER_GRID.state(1000 * trial + 123)
@@ -60,7 +61,7 @@ def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> di
             per_step.append((time.perf_counter() - started) / max(result.steps, 1))
             started = time.perf_counter()
             scene.build(nodes, state.root_pose)
-            rebuild.append(time.perf_counter() - started)
+            build.append(time.perf_counter() - started)
             steps = result.steps
             started = time.perf_counter()
             for _ in range(steps):
@@ -73,7 +74,7 @@ def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> di
         "step_ms_idle": idle_ms,
         "tracking_over_idle": step_ms / idle_ms,
         "wall_s_per_simulated_s": step_ms / 1e3 * (1.0 / config.time_step_s),
-        "rebuild_ms": 1e3 * float(np.median(rebuild)),
+        "build_ms": 1e3 * float(np.median(build)),
     }
 
 

@@ -2,6 +2,7 @@ import numpy as np
 import pybullet as p
 import pytest
 from tsmrpm_bench.grid import RopeState
+from tsmrpm_bench.sim.arm import HOME
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.fixtures import Cylinder
 from tsmrpm_bench.sim.scene import Scene
@@ -82,3 +83,75 @@ def test_every_body_is_drawn_in_its_colours():
     (table,) = colors[0]  # loaded first; the URDF's colour, in single precision
     assert table == pytest.approx((0.55, 0.55, 0.52, 1.0), abs=1e-7)
     assert {(0.1, 0.3, 0.9, 1.0)} in colors.values()  # the shaft
+
+
+def test_a_placed_arm_stands_where_a_fresh_load_puts_it_bit_for_bit():
+    # A scene loads its arms once and places them for every trial; a trial's rows are those
+    # of arms loaded at their place only if the base and every link are, to the last bit.
+    from tsmrpm_bench.assets import arm_urdf
+    from tsmrpm_bench.sim.arm import Arm
+    from tsmrpm_bench.sim.looks import URDF_FLAGS
+
+    client = p.connect(p.DIRECT)
+    try:
+        arm = Arm(client, (0.3, -0.2, 1.0))
+        rng = np.random.default_rng(3)
+        for x, y, yaw in rng.uniform([-0.8, -0.8, -np.pi], [0.8, 0.8, np.pi], (40, 3)):
+            arm.place((x, y, yaw))
+            loaded = p.loadURDF(
+                arm_urdf(),
+                basePosition=[x, y, 0.0],
+                baseOrientation=p.getQuaternionFromEuler([0.0, 0.0, yaw]),
+                useFixedBase=True,
+                flags=p.URDF_USE_INERTIA_FROM_FILE | URDF_FLAGS,
+                physicsClientId=client,
+            )
+            p.resetJointStatesMultiDof(
+                loaded, arm.joints, [[v] for v in HOME], [[0.0]] * 6, physicsClientId=client
+            )
+            assert p.getBasePositionAndOrientation(
+                arm.body, physicsClientId=client
+            ) == p.getBasePositionAndOrientation(loaded, physicsClientId=client)
+            for link in range(p.getNumJoints(loaded, physicsClientId=client)):
+                placed, fresh = (
+                    p.getLinkState(b, link, computeForwardKinematics=True, physicsClientId=client)
+                    for b in (arm.body, loaded)
+                )
+                assert placed[4:6] == fresh[4:6], link
+            p.removeBody(loaded, physicsClientId=client)
+    finally:
+        p.disconnect(client)
+
+
+def test_a_trial_keeps_no_fixture_or_grasp_of_the_one_before():
+    state = RopeState(0.0, 0.0, 0.0, 0.2, 90.0)
+    shaft, other = Cylinder(0.3, 0.2, 0.02, 0.10), Cylinder(-0.2, 0.3, 0.03, 0.05)
+    with Scene() as scene:
+        client = scene.client
+        scene.build(state.nodes(), (0.0, 0.0, 0.0), fixtures=(shaft,))
+        p.createConstraint(
+            scene.free_arm.body, scene.free_arm.tcp, scene.rope.body, 5, p.JOINT_POINT2POINT,
+            [0, 0, 0], [0, 0, 0], [0, 0, 0], physicsClientId=client,
+        )  # fmt: skip
+        scene.build(state.nodes(), (0.1, 0.0, 0.0))
+        assert p.getNumBodies(physicsClientId=client) == 4  # table, two arms, rope
+        assert p.getNumConstraints(physicsClientId=client) == 0
+        scene.build(state.nodes(), (0.1, 0.0, 0.0), fixtures=(other,))
+        (body,) = scene.fixtures
+        position, _ = p.getBasePositionAndOrientation(body, physicsClientId=client)
+        assert p.getNumBodies(physicsClientId=client) == 5
+        assert position == pytest.approx((-0.2, 0.3, 0.025))
+
+
+def test_placing_the_rope_drops_its_contact_points():
+    # Warm-started contact impulses are the one thing a step leaves in the world; a trial that
+    # inherited them would depend on the trial before.
+    state = RopeState(0.0, 0.0, 0.0, 0.2, 90.0)
+    with Scene() as scene:
+        scene.build(state.nodes(), (0.0, 0.0, 0.0))
+        for _ in range(20):
+            scene.step()
+        body, client = scene.rope.body, scene.client
+        assert len(p.getContactPoints(bodyA=body, physicsClientId=client)) >= 20
+        scene.rope.place(state.nodes())
+        assert p.getContactPoints(bodyA=body, physicsClientId=client) == ()
