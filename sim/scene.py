@@ -1,11 +1,11 @@
 """The dual-arm rope scene: one PyBullet client owning a table, two arms, the rope and fixtures.
 
-The first trial builds the world. Every later one removes the grasp constraints, places the
-arms and the rope anew and stands its fixtures (keeping them when they are the same), in
-about 1.5 ms against seconds of simulated motion. Placing the rope also drops its contact
-points, the one thing a step remembers, and every trial goes through the same placing, the
-first too: so a trial is bit-identical whether it runs first or after others, in this process
-or a fresh one (tested).
+The first trial loads the world; every later one removes the grasp constraints, places the
+arms and the rope anew and stands its fixtures (keeping them when they are the same), which
+costs about 1.5 ms against seconds of simulated motion. Placing the rope also drops its contact
+points, which a step remembers, and every trial goes through the same placing, the first too:
+so a trial is bit-identical whether it runs first or after others, in this process or a fresh
+one (tested). A world whose rope went non-finite is loaded again.
 """
 
 from __future__ import annotations
@@ -61,7 +61,9 @@ class Scene:
         """Set the world up for one trial: the rope on `nodes` (root first, on the table), the
         arms on the fixture placed at `root_pose` (x, y, theta0), and `fixtures`."""
         client, config = self.client, self.config
-        if self.rope is None:
+        # A rope that went non-finite leaves the world changed even once a new rope is placed
+        # (measured: the next trial's rows differ); only a reload clears that.
+        if self.rope is None or not np.isfinite(self.rope.nodes()).all():
             self._load()
         for index in reversed(range(p.getNumConstraints(physicsClientId=client))):
             constraint = p.getConstraintUniqueId(index, physicsClientId=client)

@@ -2,6 +2,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pybullet as p
 import pytest
 from tsmrpm_bench.grid import RopeState, straightening_demo
 from tsmrpm_bench.sim.execute import execute
@@ -92,7 +93,7 @@ print(result.final_nodes.tobytes().hex(), result.gripper_distances.tobytes().hex
 """
 
 
-def test_the_same_trial_is_bit_identical_twice_in_one_process_and_in_a_fresh_one(scene):
+def test_the_same_trial_is_bit_identical_after_other_trials_and_in_a_fresh_process(scene):
     nodes = RopeState(0.1, -0.1, 30.0, 0.14, 60.0).nodes()
     root_pose = (0.1, -0.1, np.radians(30.0))
     waypoints = nodes[[20, 12]] + [0.0, 0.05]
@@ -100,13 +101,25 @@ def test_the_same_trial_is_bit_identical_twice_in_one_process_and_in_a_fresh_one
     first = execute(scene, nodes, root_pose, 20, waypoints)
     pull_free_end_to(scene, 0.38)  # another trial in between
     second = execute(scene, nodes, root_pose, 20, waypoints)
+    blow_up_the_rope(scene)  # and one whose simulation failed
+    third = execute(scene, nodes, root_pose, 20, waypoints)
     fresh = subprocess.run(
         [sys.executable, "-c", RUN_TRIAL], capture_output=True, text=True, check=True
     ).stdout.split()
 
-    assert first.final_nodes.tobytes() == second.final_nodes.tobytes()
-    assert first.gripper_distances.tobytes() == second.gripper_distances.tobytes()
+    for later in (second, third):
+        assert first.final_nodes.tobytes() == later.final_nodes.tobytes()
+        assert first.gripper_distances.tobytes() == later.gripper_distances.tobytes()
     assert fresh == [first.final_nodes.tobytes().hex(), first.gripper_distances.tobytes().hex()]
+
+
+def blow_up_the_rope(scene):
+    """A trial whose rope goes non-finite, as a sim_error trial's does."""
+    scene.build(TRAINING.nodes(), (0.0, 0.0, 0.0))
+    p.resetBaseVelocity(scene.rope.body, [1e200, 0, 0], [0, 1e200, 0], physicsClientId=scene.client)
+    for _ in range(30):
+        scene.step()
+    assert not np.isfinite(scene.rope.nodes()).all()
 
 
 @pytest.mark.parametrize(
