@@ -92,7 +92,12 @@ class Arm:
             # Massless links are kinematic: gravity and the rope cannot move them.
             p.changeDynamics(self.body, link, mass=0.0, physicsClientId=client)
         # PyBullet places a base by its centre of mass: the URDF's inertial frame of base_link.
-        self._base_inertial = p.getDynamicsInfo(self.body, -1, physicsClientId=client)[3:5]
+        inertial_position, inertial_orientation = p.getDynamicsInfo(
+            self.body, -1, physicsClientId=client
+        )[3:5]
+        self._inertial_position = np.asarray(inertial_position)
+        rotation = p.getMatrixFromQuaternion(inertial_orientation)
+        self._inertial_rotation = np.reshape(rotation, (3, 3))
         self._zero_velocities = [[0.0]] * len(self.joints)
         self.place(base_xy_yaw)
 
@@ -104,12 +109,10 @@ class Arm:
         # to single), its orientation through a rotation matrix and back.
         orientation = p.getQuaternionFromEuler([0.0, 0.0, yaw])
         rotation = np.reshape(p.getMatrixFromQuaternion(orientation), (3, 3))
-        inertial_position, inertial_orientation = self._base_inertial
-        inertial_rotation = np.reshape(p.getMatrixFromQuaternion(inertial_orientation), (3, 3))
         p.resetBasePositionAndOrientation(
             self.body,
-            list(np.array([x, y, 0.0]) + rotation @ inertial_position),
-            _bullet_quaternion(rotation @ inertial_rotation),
+            list(np.array([x, y, 0.0]) + rotation @ self._inertial_position),
+            _bullet_quaternion(rotation @ self._inertial_rotation),
             physicsClientId=self.client,
         )
         # The base stays put until the next placing: IK targets go into its COM frame by one

@@ -3,8 +3,9 @@
 PyBullet draws a body that has no visual shapes with its collision shapes, in the GUI and in
 TinyRenderer alike. The arms, the rope and the shaft draw that way: their visual shapes would
 repeat their collision shapes, and building them is half of building the rope and a third of
-loading an arm, once per trial. The colours are set on the drawn shapes instead; they change
-nothing in the physics. (The table keeps its visual box: it collides as a plane.)
+loading an arm (once per scene, and a shaft once per trial of the winding task). The colours
+are set on the drawn shapes instead; they change nothing in the physics. (The table keeps its
+visual box: it collides as a plane.)
 """
 
 from __future__ import annotations

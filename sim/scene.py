@@ -96,7 +96,7 @@ class Scene:
         p.loadURDF(table_urdf(), useFixedBase=True, physicsClientId=client)
         self.root_arm, self.free_arm = Arm(client, (0.0, 0.0, 0.0)), Arm(client, (0.0, 0.0, 0.0))
         self.fixtures, self._standing = [], ()
-        self.rope = Rope.create(client, self.config.rope)
+        self.rope = Rope.create(client, config.rope)
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.client)
