@@ -14,6 +14,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable
+from contextlib import suppress
 from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
@@ -143,9 +144,10 @@ def run_state(
     execute and measure each plan. A row's `wall_s` is its own execution and metric plus an
     equal share of the state's observation and planning."""
     methods = config.methods if methods is None else methods
-    started = time.perf_counter()
     setting, state, grid_index = config.trial(trial_id)
     base = state_columns(trial_id, config)
+    _warm_up(methods, demo, state, grid_index, setting)
+    started = time.perf_counter()
     try:
         observed = observe(state, grid_index, setting)
         plans = make_plans(methods, demo, observed.observation, setting.registration)
@@ -180,6 +182,26 @@ def run_state(
         wall_s = time.perf_counter() - method_started + shared_s
         outcomes.append(replace(outcome, row=replace(outcome.row, wall_s=wall_s)))
     return outcomes
+
+
+# (methods, registration settings) planned once in this process (and thread) by _warm_up.
+_WARMED = threading.local()
+
+
+def _warm_up(methods, demo, state, grid_index, setting) -> None:
+    """Plan `state` once, untimed, the first time this process plans `methods` with these
+    registration settings: the compiled registration's first call loads its kernels (on a
+    new machine compiles them, tens of seconds), which is no part of a registration's time.
+    Planning is deterministic, so the timed planning that follows is unchanged."""
+    warmed = getattr(_WARMED, "keys", None)
+    if warmed is None:
+        warmed = _WARMED.keys = set()
+    key = (methods, setting.registration)
+    if key in warmed:
+        return
+    warmed.add(key)
+    with suppress(Exception):  # the timed planning meets it again and records it
+        make_plans(methods, demo, observe(state, grid_index, setting).observation, key[1])
 
 
 def _execute(
