@@ -16,12 +16,16 @@ interval (normal approximation, 1.96 standard errors), and for the continuous fi
 p-value of a two-sample Kolmogorov-Smirnov test of their distributions in A and in B. A change
 meant to move rows without moving results (a cheaper contact model, say) is judged by the
 latter: chaotic trials (a rope pulled until it severs) differ trial by trial for any nudge,
-while their distribution should not.
+while their distribution should not. Where the run.json beside each run's rows records a
+different CPU (`machine.cpu`, what the registration was compiled for), the summary says so:
+rows are reproduced bit for bit on one CPU, not across CPUs.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from contextlib import suppress
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -84,6 +88,7 @@ class Comparison:
     largest_relative: dict[str, float] = field(default_factory=dict)
     rtol: float = 0.0
     config_ids: tuple[str, str] = ("", "")
+    cpus: tuple[str, str] = ("", "")  # what each run's registration was compiled for
 
     @property
     def identical(self) -> bool:
@@ -143,7 +148,17 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
         largest_relative=largest,
         rtol=rtol,
         config_ids=(_ids(rows_a), _ids(rows_b)),
+        cpus=(_cpu(Path(run_a)), _cpu(Path(run_b))),
     )
+
+
+def _cpu(path: Path) -> str:
+    """The CPU recorded in the run.json beside a run's rows ("" if none is)."""
+    folder = path if path.is_dir() else path.parent
+    with suppress(OSError, ValueError, AttributeError):
+        machine = json.loads((folder / "run.json").read_text()).get("machine", {})
+        return str(machine.get("cpu", ""))
+    return ""
 
 
 def _ids(rows: dict[tuple[int, str], dict[str, str]]) -> str:
@@ -156,6 +171,12 @@ def summary(comparison: Comparison, run_a: Path, run_b: Path, listed: int = 20) 
     id_a, id_b = comparison.config_ids
     if id_a and id_b and id_a != id_b:
         lines.append(f"the runs' configs differ (config_id {id_a} in A, {id_b} in B)")
+    cpu_a, cpu_b = comparison.cpus
+    if cpu_a and cpu_b and cpu_a != cpu_b:
+        lines.append(
+            f"the runs were compiled for different CPUs ({cpu_a} in A, {cpu_b} in B): their "
+            "rows may differ in the last digits, and by more where a trial is chaotic"
+        )
     within = f" to a relative {comparison.rtol:g}" if comparison.rtol else ""
     if comparison.identical:
         lines.append(

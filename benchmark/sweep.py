@@ -421,7 +421,7 @@ def _header(path: Path) -> list[str]:
 def environment() -> dict:
     """Package versions, git commit and machine, for run.json."""
     versions = {}
-    for package in ("tsmrpm", "numpy", "scipy", "pybullet"):
+    for package in ("tsmrpm", "numpy", "scipy", "numba", "pybullet"):
         try:
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
@@ -450,8 +450,22 @@ def environment() -> dict:
         "python": sys.version.split()[0],
         "git_commit": commit,
         "git_uncommitted_changes": dirty,
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "platform": platform.platform(),
+            "cpu": compiled_for(),
+        },
     }
+
+
+def compiled_for() -> str:
+    """The CPU the registration's kernels are compiled for: LLVM's name of this one (e.g.
+    "znver2") unless NUMBA_CPU_NAME names another. On one such CPU the rows are reproduced bit
+    for bit; on another the compiled code and NumPy's vector loops round differently."""
+    import numba
+    from llvmlite import binding
+
+    return numba.config.CPU_NAME or binding.get_host_cpu_name()
 
 
 def _now() -> str:

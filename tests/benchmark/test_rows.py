@@ -1,6 +1,7 @@
 """Old run folders read in the current row format, and compare says what changed."""
 
 import csv
+import json
 import shutil
 
 from tsmrpm_bench.cli import main
@@ -92,3 +93,20 @@ def test_compare_tests_the_distributions_of_the_continuous_figures(smoke_run, tm
         assert moved[method]["distortion (1e-5 m^2)"].ks_pvalue < 1e-3
         assert moved[method]["paper's distortion (1e-5 m^2)"].ks_pvalue == 1.0
         assert moved[method]["overstretched (%)"].ks_pvalue is None  # a rate: paired only
+
+
+def test_compare_says_when_the_runs_were_compiled_for_different_cpus(smoke_run, tmp_path, capsys):
+    other = tmp_path / "other"
+    shutil.copytree(smoke_run[0], other)
+    info = json.loads((other / "run.json").read_text())
+    cpu = info["machine"]["cpu"]
+    info["machine"]["cpu"] = "another-cpu"
+    (other / "run.json").write_text(json.dumps(info))
+
+    assert main(["compare", str(smoke_run[0]), str(smoke_run[0])]) == 0
+    assert "different CPUs" not in capsys.readouterr().out
+    assert main(["compare", str(smoke_run[0]), str(other)]) == 0
+    assert f"compiled for different CPUs ({cpu} in A, another-cpu in B)" in capsys.readouterr().out
+    # A trials.csv named alone is read beside its run.json.
+    assert main(["compare", str(smoke_run[0] / "trials.csv"), str(other / "trials.csv")]) == 0
+    assert "different CPUs" in capsys.readouterr().out

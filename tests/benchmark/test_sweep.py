@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import load_config
-from tsmrpm_bench.sweep import process_pool, run_sweep
+from tsmrpm_bench.sweep import compiled_for, process_pool, run_sweep
 from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS, TIMING_COLUMNS
 
 from tests.benchmark.runs import (
@@ -146,7 +146,7 @@ def test_run_json_records_config_provenance_and_statuses(smoke_run):
     info = json.loads((out / "run.json").read_text())
 
     assert info["config"] == load_config(SMOKE).to_dict()
-    assert set(info["versions"]) >= {"tsmrpm", "numpy", "scipy", "pybullet"}
+    assert set(info["versions"]) >= {"tsmrpm", "numpy", "scipy", "numba", "pybullet"}
     assert all(version != "not installed" for version in info["versions"].values())
     head = subprocess.run(
         ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True
@@ -154,6 +154,7 @@ def test_run_json_records_config_provenance_and_statuses(smoke_run):
     assert re.fullmatch(r"[0-9a-f]{40}", info["git_commit"])
     assert info["git_commit"] == head
     assert info["machine"]["cpu_count"] == os.cpu_count()
+    assert info["machine"]["cpu"] == compiled_for() != ""
     started = datetime.fromisoformat(info["started"])
     finished = datetime.fromisoformat(info["finished"])
     assert started <= finished
