@@ -23,13 +23,13 @@ rows are reproduced bit for bit on one CPU, not across CPUs.
 
 from __future__ import annotations
 
-import json
 import math
 from contextlib import suppress
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from scipy import stats
+from tsmrpm_bench.folder import FolderError, read_json
 from tsmrpm_bench.rows import RowsError, read_rows
 from tsmrpm_bench.trial import TIMING_COLUMNS
 
@@ -153,11 +153,11 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
 
 
 def _cpu(path: Path) -> str:
-    """The CPU recorded in the run.json beside a run's rows ("" if none is)."""
-    folder = path if path.is_dir() else path.parent
-    with suppress(OSError, ValueError, AttributeError):
-        machine = json.loads((folder / "run.json").read_text()).get("machine", {})
-        return str(machine.get("cpu", ""))
+    """The CPU recorded in the run.json beside a run's rows ("" if none is, or it is unread)."""
+    with suppress(FolderError):
+        machine = read_json((path if path.is_dir() else path.parent) / "run.json").get("machine")
+        if isinstance(machine, dict):
+            return str(machine.get("cpu", ""))
     return ""
 
 

@@ -461,7 +461,7 @@ def environment() -> dict:
 def compiled_for() -> str:
     """The CPU the registration's kernels are compiled for: LLVM's name of this one (e.g.
     "znver2") unless NUMBA_CPU_NAME names another. On one such CPU the rows are reproduced bit
-    for bit; on another the compiled code and NumPy's vector loops round differently."""
+    for bit; code compiled for another rounds differently."""
     import numba
     from llvmlite import binding
 

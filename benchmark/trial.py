@@ -201,7 +201,8 @@ def _warm_up(methods, demo, state, grid_index, setting) -> None:
         return
     warmed.add(key)
     with suppress(Exception):  # the timed planning meets it again and records it
-        make_plans(methods, demo, observe(state, grid_index, setting).observation, key[1])
+        observation = observe(state, grid_index, setting).observation
+        make_plans(methods, demo, observation, setting.registration)
 
 
 def _execute(

@@ -13,13 +13,13 @@ from tsmrpm_bench.trial import TIMING_COLUMNS, run_state
 from tests.benchmark.runs import SMOKE
 
 FIRST_CALL_S = 2.0
-REGISTERED: list[float] = []  # when each registration of the method below started
+REGISTERED: list[RegistrationRequest] = []  # each registration of the method below
 
 
 @dataclass(frozen=True)
 class _FirstCallSlowRequest(RegistrationRequest):
     def register(self, demonstration, observation):
-        REGISTERED.append(time.perf_counter())
+        REGISTERED.append(self)
         if len(REGISTERED) == 1:
             time.sleep(FIRST_CALL_S)  # as a compiled kernel's first call in a process
         return super().register(demonstration, observation)
