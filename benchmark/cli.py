@@ -80,7 +80,7 @@ def _load_config(name_or_path: str):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from tsmrpm_bench import folder
+    from tsmrpm_bench import run_folder
     from tsmrpm_bench.sweep import write_states
 
     config = _load_config(args.config)
@@ -89,7 +89,7 @@ def _run(args: argparse.Namespace) -> int:
         raise UsageError("--scheduler needs --executor dask")
     methods = len(config.methods)
     if args.dry_run:
-        with folder.hold(args.out):  # not while a run writes the folder
+        with run_folder.hold(args.out):  # not while a run writes the folder
             path = write_states(config, ids, args.out)
         print(f"{len(ids)} states x {methods} methods = {len(ids) * methods} trials; wrote {path}")
         return 0

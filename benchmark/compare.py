@@ -3,7 +3,7 @@ figures move?
 
 Rows are matched on (trial_id, method), each run read through :func:`rows.read_rows`, so a
 folder written in an older row format compares with a new one. Every column both runs have
-but the timing ones (`trial.TIMING_COLUMNS`) and the config's fingerprint (`config_id`,
+but the timing ones (`records.TIMING_COLUMNS`) and the config's fingerprint (`config_id`,
 which names the configs rather than measuring anything; the summary says when it differs)
 is compared as the CSV holds it, so
 "identical" means identical to the last digit; a column only one run has is listed as added
@@ -29,9 +29,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from scipy import stats
-from tsmrpm_bench.folder import FolderError, read_json
-from tsmrpm_bench.rows import RowsError, read_rows
-from tsmrpm_bench.trial import TIMING_COLUMNS
+from tsmrpm_bench.run_folder import FolderError, RowsError, read_json, read_rows
+from tsmrpm_bench.records import TIMING_COLUMNS
 
 FIGURES = (
     ("registration_s", "registration (ms)", 1e3),

@@ -10,7 +10,11 @@ A config has the sections below; every key is optional and defaults to the paper
 [observation]    noise_std_m, drop_fraction
 [registration]   the fields of tsmrpm.RPMConfig
 [simulation]     the fields of sim.config.SimConfig; [simulation.rope] those of RopeConfig
+[methods.NAME]   a method's own fields (e.g. [methods.tps-rpm] anchored = true)
 ```
+
+A list of several values in [observation], [registration] or a [methods.NAME] table is swept:
+every combination of the swept values crosses the task's states.
 """
 
 from __future__ import annotations
@@ -22,16 +26,17 @@ import itertools
 import json
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tsmrpm_bench.grid import RopeState, StateGrid
+from tsmrpm_bench.grid import StateGrid
 from tsmrpm_bench.methods import METHODS
 from tsmrpm_bench.plugins import PluginError, load_plugins
-from tsmrpm_bench.sim.config import SimConfig
-from tsmrpm_bench.sim.rope import RopeConfig
+from tsmrpm_bench.records import NodeObservation, Trial
+from tsmrpm_bench.sim.config import RopeConfig, SimConfig
 from tsmrpm_bench.tasks import TASKS
 
 from tsmrpm import RPMConfig
@@ -55,7 +60,8 @@ SWEEPABLE_SECTIONS = ("observation", "registration")
 
 @dataclass(frozen=True)
 class BenchConfig:
-    """A validated benchmark config (see the module docstring for the file format)."""
+    """A validated benchmark config (see the module docstring for the file format). It holds
+    plain data (names and settings); :meth:`trial` makes the frozen trial records."""
 
     task: str = "straighten"
     methods: tuple[str, ...] = ("tps-rpm", "tsm-rpm")
@@ -64,16 +70,17 @@ class BenchConfig:
     plugins: tuple[str, ...] = ()
     grid: StateGrid = field(default_factory=StateGrid)
     demo_frames: int = 10
-    noise_std_m: float = 0.0
-    drop_fraction: float = 0.0
+    observation: Any = field(default_factory=NodeObservation)
     registration: RPMConfig = field(default_factory=RPMConfig)
     simulation: SimConfig = field(default_factory=SimConfig)
+    method_settings: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     sweep: tuple[tuple[str, tuple[Any, ...]], ...] = ()
 
-    # A sweep lists settings ("observation.noise_std_m", "registration.lam0", ...) with their
-    # values; the scalar fields above hold each swept setting's first value. Trials cross the
-    # grid with every combination of the values: trial_id = setting * len(grid) + grid index,
-    # so without a sweep a trial's id is its state's index in the grid.
+    # A sweep lists settings ("observation.noise_std_m", "registration.lam0",
+    # "methods.tps-rpm.anchored", ...) with their values; the fields above hold each swept
+    # setting's first value. Trials cross the task's states with every combination of the
+    # values: trial_id = setting * len(states) + state index, so without a sweep a trial's id
+    # is its state's index (for the paper's tasks, in the grid).
 
     # The config is frozen: what derives from it is computed once (every row asks for it).
     @functools.cached_property
@@ -84,44 +91,71 @@ class BenchConfig:
         return tuple(dict(zip(keys, values, strict=True)) for values in
                      itertools.product(*(values for _, values in self.sweep)))  # fmt: skip
 
+    @functools.cached_property
+    def states(self) -> Sequence[Any]:
+        """The task's test states, in trial-id order."""
+        return TASKS.get(self.task).states(self.grid, self.seed)
+
     def trial_count(self) -> int:
-        """Trials of the whole config: grid states times setting combinations."""
-        return len(self.grid) * math.prod(len(values) for _, values in self.sweep)
+        """Trials of the whole config: states times setting combinations."""
+        return len(self.states) * math.prod(len(values) for _, values in self.sweep)
 
     def trial_ids(self) -> list[int]:
-        """The trial ids this config runs, ascending: `trials` (grid indices; default all)
+        """The trial ids this config runs, ascending: `trials` (state indices; default all)
         under every setting combination."""
-        states = self.trials if self.trials is not None else range(len(self.grid))
-        size = len(self.grid)
+        states = self.trials if self.trials is not None else range(len(self.states))
+        size = len(self.states)
         return [setting * size + state for setting in range(len(self.settings)) for state in states]
 
-    def trial(self, trial_id: int) -> tuple[BenchConfig, RopeState, int]:
-        """Trial `trial_id`'s config (this one with its setting's values, unswept), rope state
-        and index in the grid."""
+    def trial(self, trial_id: int) -> Trial:
+        """The frozen record of trial `trial_id`: its state, and every setting it uses."""
         if not 0 <= trial_id < self.trial_count():
             raise ValueError(f"Expected `trial_id` in [0, {self.trial_count()}), got {trial_id}.")
-        setting, grid_index = divmod(trial_id, len(self.grid))
-        return self.with_setting(self.settings[setting]), self.grid.state(grid_index), grid_index
-
-    def with_setting(self, values: dict[str, Any]) -> BenchConfig:
-        """This config with the settings `values` ({"observation.noise_std_m": 0.002, ...})
-        and no sweep."""
+        setting, state_index = divmod(trial_id, len(self.states))
+        values = self.settings[setting]
         sections: dict[str, dict[str, Any]] = {"observation": {}, "registration": {}}
         for key, value in values.items():
             section, name = key.split(".", 1)
-            sections[section][name] = value
-        return dataclasses.replace(
-            self,
-            sweep=(),
-            registration=dataclasses.replace(self.registration, **sections["registration"]),
-            **sections["observation"],
+            if section in sections:
+                sections[section][name] = value
+        registration = dataclasses.replace(self.registration, **sections["registration"])
+        return Trial(
+            trial_id=trial_id,
+            task=self.task,
+            state=self.states[state_index],
+            state_index=state_index,
+            observation=dataclasses.replace(self.observation, **sections["observation"]),
+            methods=tuple(self.method(name, registration, values) for name in self.methods),
+            setting="; ".join(f"{key.split('.', 1)[1]}={value}" for key, value in values.items()),
+            seed=self.seed,
+            measure=self.registration,
+            simulation=self.simulation,
+            config_id=self.fingerprint(),
         )
 
+    def method(
+        self, name: str, registration: RPMConfig | None = None, values: dict | None = None
+    ) -> Any:
+        """The method `name` with its parameters: its ``[methods.NAME]`` table, the swept
+        `values` of a trial, and for a method with an `rpm` field the `registration` settings
+        (default the config's)."""
+        own = dict(dict(self.method_settings).get(name, ()))
+        prefix = f"methods.{name}."
+        own.update({k.removeprefix(prefix): v for k, v in (values or {}).items()
+                    if k.startswith(prefix)})  # fmt: skip
+        method = METHODS.get(name)
+        if "rpm" in {f.name for f in dataclasses.fields(method)}:
+            own["rpm"] = registration or self.registration
+        return dataclasses.replace(method, **own) if own else method
+
     def to_dict(self) -> dict[str, Any]:
-        """Plain data (for run.json), every value resolved; `sweep` only where there is one."""
+        """Plain data (for run.json), every value resolved; the observation's settings at the
+        top level; `method_settings` and `sweep` only where there are some."""
         data = _plain(dataclasses.asdict(self))
-        if not self.sweep:
-            del data["sweep"]
+        data.update(data.pop("observation"))
+        for optional in ("method_settings", "sweep"):
+            if not data[optional]:
+                del data[optional]
         return data
 
     def fingerprint(self) -> str:
@@ -142,6 +176,9 @@ class BenchConfig:
         rope = RopeConfig(**simulation.pop("rope"))
         for name in ("root_arm_base", "free_arm_base"):
             simulation[name] = tuple(simulation[name])
+        model = TASKS.get(data["task"]).observation_model
+        observation = model(**{f.name: data[f.name] for f in dataclasses.fields(model)
+                               if f.name in data})  # fmt: skip
         return cls(
             task=data["task"],
             methods=tuple(data["methods"]),
@@ -150,10 +187,13 @@ class BenchConfig:
             plugins=tuple(data.get("plugins", ())),
             grid=StateGrid(**{name: tuple(values) for name, values in data["grid"].items()}),
             demo_frames=data["demo_frames"],
-            noise_std_m=data["noise_std_m"],
-            drop_fraction=data["drop_fraction"],
+            observation=observation,
             registration=RPMConfig(**data["registration"]),
             simulation=SimConfig(rope=rope, **simulation),
+            method_settings=tuple(
+                (name, tuple((key, value) for key, value in settings))
+                for name, settings in data.get("method_settings", ())
+            ),
             sweep=tuple((key, tuple(values)) for key, values in data.get("sweep", ())),
         )
 
@@ -165,6 +205,7 @@ _SECTIONS = {
     "observation": {"noise_std_m", "drop_fraction"},
     "registration": {f.name for f in dataclasses.fields(RPMConfig)},
     "simulation": {f.name for f in dataclasses.fields(SimConfig)},
+    "methods": None,  # a table per method: its own fields (checked by `_methods`)
 }
 
 
@@ -188,29 +229,42 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
     simulation = _simulation(data.get("simulation", {}), source)
     grid = _grid(data.get("grid", {}), source, simulation.rope.length_m)
     plugins = _plugins(data.get("run", {}), source, base or Path.cwd())
-    sweep = []
+    run = _run(data.get("run", {}), source)
+    sweep: list = []
     observation = _swept("observation", data.get("observation", {}), source, sweep)
     registration = _swept("registration", data.get("registration", {}), source, sweep)
-    settings = math.prod(len(values) for _, values in sweep)
-    if settings > MAX_SETTINGS or settings * len(grid) > MAX_GRID_STATES:
-        raise ConfigError(
-            f"{source}: the swept settings make {settings} combinations, {settings * len(grid)} "
-            f"trials with the grid; at most {MAX_SETTINGS} and {MAX_GRID_STATES}"
-        )
+    method_settings = _methods(
+        data.get("methods", {}), run.get("methods", BenchConfig.methods), source, sweep
+    )
     config = BenchConfig(
-        **_run(data.get("run", {}), source, len(grid)),
+        **run,
         plugins=plugins,
         grid=grid,
         **_demonstration(data.get("demonstration", {}), source),
-        **_observation(observation, source),
+        observation=NodeObservation(**_observation(observation, source)),
         registration=_dataclass(RPMConfig, registration, source, "registration"),
         simulation=simulation,
+        method_settings=method_settings,
         sweep=tuple(sweep),
     )
-    for values in config.settings if sweep else ():  # each combination must make a config
+    states = len(config.states)
+    if config.trials is not None and max(config.trials) >= states:
+        raise ConfigError(
+            f"{source}: run.trials has id {max(config.trials)}, but the task has {states} "
+            f"states (ids 0 to {states - 1})"
+        )
+    combinations = math.prod(len(values) for _, values in sweep)
+    if combinations > MAX_SETTINGS or combinations * states > MAX_GRID_STATES:
+        raise ConfigError(
+            f"{source}: the swept settings make {combinations} combinations, "
+            f"{combinations * states} trials with the states; at most {MAX_SETTINGS} and "
+            f"{MAX_GRID_STATES}"
+        )
+    for setting in range(len(config.settings)) if sweep else ():  # each must make a trial
         try:
-            config.with_setting(values)
+            config.trial(setting * states)
         except ValueError as error:
+            values = config.settings[setting]
             shown = "; ".join(f"{key}={value}" for key, value in values.items())
             raise ConfigError(f"{source}: the swept setting {shown}: {error}") from None
     return config
@@ -243,6 +297,85 @@ def _swept(section: str, table: dict, source: str, sweep: list) -> dict:
     return scalars
 
 
+# A method's fields that a config does not set: its name, and `rpm`, which [registration] sets.
+_UNSET_METHOD_FIELDS = ("name", "rpm")
+
+
+def _methods(tables: dict, methods, source: str, sweep: list) -> tuple:
+    """The [methods.NAME] tables: each method's own settings (scalars; a list of several
+    values is swept, as "methods.NAME.key"), checked against the method's fields."""
+    settings = []
+    for name, table in tables.items():
+        section = f"methods.{name}"
+        if name not in methods:
+            raise ConfigError(
+                f"{source}: [{section}] sets a method the run does not use; run.methods is "
+                f"{', '.join(methods)}"
+            )
+        if not isinstance(table, dict):
+            raise ConfigError(f"{source}: [{section}] must be a table")
+        method = METHODS.get(name)
+        if not dataclasses.is_dataclass(method):
+            raise ConfigError(f"{source}: [{section}]: the method {name!r} has no fields to set")
+        settable = {f.name for f in dataclasses.fields(method)} - set(_UNSET_METHOD_FIELDS)
+        for key in table:
+            if key not in settable:
+                raise ConfigError(
+                    f"{source}: unknown key '{key}' in [{section}]; the method's settings are "
+                    f"{', '.join(sorted(settable)) or 'none'}"
+                )
+        scalars = {key: value[0] if isinstance(value, list) and value else value
+                   for key, value in table.items()}  # fmt: skip
+        own = _method_fields(method, scalars, source, section)
+        for key, value in table.items():
+            if not isinstance(value, list):
+                continue
+            if not value or len(value) > MAX_AXIS_VALUES:
+                raise ConfigError(
+                    f"{source}: {section}.{key} must list 1 to {MAX_AXIS_VALUES} values, got "
+                    f"{len(value)}"
+                )
+            checked = [
+                _method_fields(method, {**scalars, key: item}, source, section)[key]
+                for item in value
+            ]
+            if len(set(checked)) != len(checked):
+                raise ConfigError(f"{source}: {section}.{key} lists a value twice")
+            if len(value) > 1:
+                sweep.append((f"{section}.{key}", tuple(checked)))
+        settings.append((name, tuple(sorted(own.items()))))
+    return tuple(settings)
+
+
+def _method_fields(method, table: dict, source: str, section: str) -> dict:
+    """`table`'s values checked as the method's fields (by the type of their defaults), and
+    the method made with them (its own checks)."""
+    values = {}
+    for key, value in table.items():
+        default = getattr(method, key)
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{source}: {section}.{key} must be true or false, got {value!r}")
+        elif isinstance(default, int):
+            value = _integer(value, source, f"{section}.{key}")
+        elif isinstance(default, float):
+            value = _number(value, source, f"{section}.{key}")
+        elif isinstance(default, str):
+            if not isinstance(value, str):
+                raise ConfigError(f"{source}: {section}.{key} must be a string, got {value!r}")
+        else:
+            raise ConfigError(
+                f"{source}: {section}.{key} is a {type(default).__name__}, which a config "
+                "does not set"
+            )
+        values[key] = value
+    try:
+        dataclasses.replace(method, **values)
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"{source}: [{section}] {error}") from None
+    return values
+
+
 def _check_keys(data: dict, source: str) -> None:
     for section, values in data.items():
         if section not in _SECTIONS:
@@ -252,8 +385,9 @@ def _check_keys(data: dict, source: str) -> None:
             )
         if not isinstance(values, dict):
             raise ConfigError(f"{source}: [{section}] must be a table")
-        for key in values:
-            if key not in _SECTIONS[section]:
+        known = _SECTIONS[section]
+        for key in values if known is not None else ():
+            if key not in known:
                 raise ConfigError(f"{source}: unknown key '{key}' in [{section}]")
 
 
@@ -271,7 +405,7 @@ def _plugins(run: dict, source: str, base: Path) -> tuple[str, ...]:
     return resolved
 
 
-def _run(run: dict, source: str, grid_size: int) -> dict[str, Any]:
+def _run(run: dict, source: str) -> dict[str, Any]:
     settings: dict[str, Any] = {}
     if "task" in run:
         settings["task"] = _choice(run["task"], tuple(TASKS.names()), source, "run.task")
@@ -291,11 +425,6 @@ def _run(run: dict, source: str, grid_size: int) -> dict[str, Any]:
         if not isinstance(trials, list) or not trials:
             raise ConfigError(f"{source}: run.trials must be a non-empty list of trial ids")
         ids = [_integer(t, source, "run.trials", minimum=0) for t in trials]
-        if max(ids) >= grid_size:
-            raise ConfigError(
-                f"{source}: run.trials has id {max(ids)}, but the grid has {grid_size} states "
-                f"(ids 0 to {grid_size - 1})"
-            )
         if len(set(ids)) != len(ids):
             raise ConfigError(f"{source}: run.trials lists a trial id twice")
         settings["trials"] = tuple(sorted(ids))

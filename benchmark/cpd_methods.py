@@ -23,8 +23,9 @@ for `tsm-rpm`, the shared registration is the observed cloud's: where the known 
 resamples a noisy or sparse cloud, `tsm-cpd` registers the resampled rope anew (with the same
 `CPDConfig`), which its `registration_s` then includes.
 
-The methods plan with their own `config` (a `CPDConfig`, CPD's defaults) and ignore the
-run's `[registration]` settings, which are TPS-RPM's. This module is a plug-in like any a
+The methods plan with their own `config` (a `CPDConfig`, CPD's defaults, which
+``[methods.cpd]`` may change); they have no `rpm` field, so the run's ``[registration]``
+settings, which are TPS-RPM's, do not reach them. This module is a plug-in like any a
 user writes: it registers both methods on import and is found through the package's entry
 point in the group ``tsmrpm_bench.methods``.
 """
@@ -33,29 +34,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from tsmrpm_bench.demonstration import Demonstration
-from tsmrpm_bench.methods import (
-    Observation,
-    Plan,
-    register_method,
-    tangent_plan,
-    warped_plan,
-)
+from tsmrpm_bench.methods import register_method, tangent_plan, warped_plan
+from tsmrpm_bench.records import Demonstration, DemoStep, Observation, Plan
 
-from tsmrpm import CPDConfig, CPDRegistration, RPMConfig, cpd, cpd_transfer, tsm_transfer
+from tsmrpm import CPDConfig, CPDRegistration, cpd, cpd_transfer, tsm_transfer
 
 
 @dataclass(frozen=True)
 class CPDRequest:
-    """Non-rigid CPD of the demonstration's first frame (planar) onto the observed points.
+    """Non-rigid CPD of a demonstration step's first frame (planar) onto the observed points.
 
     Equal requests are one registration, as :class:`~tsmrpm_bench.methods.RegistrationRequest`.
     """
 
     config: CPDConfig = CPDConfig()
 
-    def register(self, demonstration: Demonstration, observation: Observation) -> CPDRegistration:
-        return cpd(demonstration.nodes[0, :, :2], observation.points, self.config)
+    def register(self, step: DemoStep, observation: Observation) -> CPDRegistration:
+        return cpd(step.nodes[0, :, :2], observation.points, self.config)
 
 
 @dataclass(frozen=True)
@@ -64,27 +59,29 @@ class Cpd:
     the registration; the grasp is the observed point nearest the first warped waypoint."""
 
     name: str = "cpd"
+    label: str = "CPD"
     config: CPDConfig = CPDConfig()
 
-    def registration(self, config: RPMConfig) -> CPDRequest:
+    def registration(self) -> CPDRequest:
         return CPDRequest(self.config)
 
     def plan(
         self,
         demonstration: Demonstration,
+        step: int,
         observation: Observation,
         registration: CPDRegistration | None,
-        config: RPMConfig,
     ) -> Plan:
+        demo_step = demonstration.steps[step]
         transfer = cpd_transfer(
-            demonstration.nodes[0, :, :2],
+            demo_step.nodes[0, :, :2],
             observation.points,
-            demonstration.tcp_positions,
-            demonstration.tcp_rotations,
+            demo_step.tcp_positions[0],
+            demo_step.tcp_rotations[0],
             config=self.config,
             registration=registration,
         )
-        return warped_plan(observation, transfer.positions, transfer.rotations)
+        return warped_plan(demo_step, observation, transfer.positions, transfer.rotations)
 
 
 @dataclass(frozen=True)
@@ -94,27 +91,29 @@ class TsmCpd:
     path integrated along the rope (Eq. 12). `tsm-rpm` with CPD in place of TPS-RPM."""
 
     name: str = "tsm-cpd"
+    label: str = "TSM-CPD"
     config: CPDConfig = CPDConfig()
 
-    def registration(self, config: RPMConfig) -> CPDRequest:
+    def registration(self) -> CPDRequest:
         return CPDRequest(self.config)
 
     def plan(
         self,
         demonstration: Demonstration,
+        step: int,
         observation: Observation,
         registration: CPDRegistration | None,
-        config: RPMConfig,
     ) -> Plan:
+        demo_step = demonstration.steps[step]
         transfer = tsm_transfer(
-            demonstration.nodes[:, :, :2],
+            demo_step.nodes[:, :, :2],
             observation.points,
-            demonstration.grasp_index,
+            demo_step.grasp_index,
             config=self.config,
             registration=registration,
             rope_length=observation.rope_length_m,
         )
-        return tangent_plan(demonstration, transfer, "rope")
+        return tangent_plan(demo_step, observation, transfer, "rope")
 
 
 CPD = register_method(Cpd())

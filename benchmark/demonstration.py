@@ -1,118 +1,59 @@
-"""Demonstrations: a scripted teacher performs a task on the training rope in the simulation.
+"""Recording demonstrations: a task's scripted teacher performs its steps on the training rope.
 
 The teacher stands in for the paper's human operator and uses the trials' arms, IK and grasps.
-Every frame records the rope's nodes and the free gripper's pose when the gripper reached that
-frame's waypoint; frame 0 is the rope as grasped.
+Every frame of a step records the rope's nodes and the moving arms' poses when they reached
+that frame's waypoint. The record is :class:`records.Demonstration` (plain data).
 """
 
 from __future__ import annotations
 
 import json
-import zipfile
-from dataclasses import asdict, dataclass, is_dataclass
+from dataclasses import asdict, is_dataclass
 from pathlib import Path
 
-import numpy as np
+from tsmrpm_bench.records import Demonstration, DemoStep
 from tsmrpm_bench.sim.config import SimConfig
-from tsmrpm_bench.sim.execute import execute
+from tsmrpm_bench.sim.execute import Run
 from tsmrpm_bench.sim.scene import Scene
 from tsmrpm_bench.tasks import TASKS
 
 
-class DemonstrationError(ValueError):
-    """A saved demonstration that cannot be read."""
-
-
-@dataclass(frozen=True)
-class Demonstration:
-    """A recorded demonstration, in the world frame of the training scene (root at the origin,
-    heading +x).
-
-    Attributes
-    ----------
-    task : str
-    grasp_index : int
-        The training node the free gripper holds (the free end).
-    nodes : (K, N + 1, 3) array
-        The rope at each frame.
-    tcp_positions : (K, 3) array
-    tcp_rotations : (K, 3, 3) array
-        The free gripper's pose at each frame.
-    final_nodes : (N + 1, 3) array
-        The rope at rest after the last frame: the shape trials are compared with.
-    """
-
-    task: str
-    grasp_index: int
-    nodes: np.ndarray
-    tcp_positions: np.ndarray
-    tcp_rotations: np.ndarray
-    final_nodes: np.ndarray
-
-    def save(self, path: Path, settings: dict) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {k: v for k, v in asdict(self).items() if k not in ("task", "grasp_index")}
-        temporary = path.with_suffix(".tmp.npz")
-        np.savez(
-            temporary,
-            task=self.task,
-            grasp_index=self.grasp_index,
-            settings=json.dumps(settings, sort_keys=True),
-            **arrays,
-        )
-        temporary.replace(path)
-
-    @classmethod
-    def load(cls, path: Path) -> tuple[Demonstration, dict]:
-        """The demonstration saved at `path` and its settings; DemonstrationError naming the
-        file where it is not one."""
-        try:
-            with np.load(path) as data:
-                demo = cls(
-                    task=str(data["task"]),
-                    grasp_index=int(data["grasp_index"]),
-                    nodes=data["nodes"],
-                    tcp_positions=data["tcp_positions"],
-                    tcp_rotations=data["tcp_rotations"],
-                    final_nodes=data["final_nodes"],
-                )
-                return demo, json.loads(str(data["settings"]))
-        except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as error:
-            raise DemonstrationError(
-                f"{path} is not a readable demonstration ({type(error).__name__}: {error}); "
-                "delete it, and a run records the demonstration again"
-            ) from None
-
-
 def record(task_name: str, frames: int, scene: Scene) -> Demonstration:
-    """Perform the task on its training rope in `scene`; raises RuntimeError if it fails.
-    The free gripper holds the training rope's free end."""
+    """Perform the task's teacher on its training rope in `scene`, step by step; RuntimeError
+    if a step fails, severs the rope or misses a waypoint."""
     config, task = scene.config, TASKS.get(task_name)
     state = task.training_state
     nodes = state.nodes(config.rope.length_m, config.rope.segments)
-    path = task.teacher(frames, config)
-    result = execute(
-        scene,
-        nodes,
-        state.root_pose,
-        config.rope.segments,
-        path.waypoints,
-        path.yaws,
-        fixtures=task.fixtures(nodes, config),
-    )
-    if result.status != "ok" or result.severed or len(result.frame_nodes) != frames:
-        raise RuntimeError(
-            f"The {task_name} demonstration failed: status {result.status}, severed "
-            f"{result.severed}, {len(result.frame_nodes)} of {frames} frames. {result.error}"
+    steps = task.teacher(frames, config)
+    run = Run.start(scene, nodes, state.root_pose, task.fixtures(nodes, config))
+    held: dict[str, int] = {}
+    recorded = []
+    for index, step in enumerate(steps):
+        ended = run.perform(step)
+        execution = ended or run.result()
+        done = execution.step_records[index] if len(execution.step_records) > index else None
+        if ended is not None or done is None or len(done.nodes) != step.frames:
+            frames_done = 0 if done is None else len(done.nodes)
+            raise RuntimeError(
+                f"The {task_name} demonstration failed in step {index}: status "
+                f"{execution.status}, severed {execution.severed}, {frames_done} of "
+                f"{step.frames} frames. {execution.error}"
+            )
+        for arm in step.releases:
+            held.pop(arm, None)
+        held.update({grasp.arm: grasp.node for grasp in step.grasps})
+        grasp_index = held.get(step.motions[0].arm, -1) if step.motions else -1
+        recorded.append(
+            DemoStep(
+                step,
+                grasp_index,
+                done.nodes,
+                done.tcp_positions,
+                done.tcp_rotations,
+                done.final_nodes,
+            )
         )
-    return Demonstration(
-        task=task_name,
-        grasp_index=config.rope.segments,
-        nodes=result.frame_nodes,
-        tcp_positions=result.frame_tcp_positions,
-        tcp_rotations=result.frame_tcp_rotations,
-        final_nodes=result.final_nodes,
-    )
+    return Demonstration(task=task_name, steps=tuple(recorded))
 
 
 def load_or_record(folder: Path, task: str, frames: int, config: SimConfig) -> Demonstration:
@@ -120,7 +61,7 @@ def load_or_record(folder: Path, task: str, frames: int, config: SimConfig) -> D
     recorded and saved otherwise. A saved one with other settings is an error."""
     path = Path(folder) / f"{task}.npz"
     owner = TASKS.get(task)
-    task_settings = asdict(owner) if is_dataclass(owner) else repr(owner)
+    task_settings = asdict(owner) if is_dataclass(owner) else repr(owner)  # type: ignore[arg-type]
     settings = {"task": task, "task_settings": task_settings, "frames": frames}
     settings["simulation"] = asdict(config)
     settings = json.loads(json.dumps(settings))

@@ -17,7 +17,7 @@ import pandas as pd  # noqa: E402
 from tsmrpm_bench.config import BenchConfig  # noqa: E402
 from tsmrpm_bench.demonstration import Demonstration  # noqa: E402
 from tsmrpm_bench.report import method_label, wilson_interval  # noqa: E402
-from tsmrpm_bench.sim.fixtures import Cylinder  # noqa: E402
+from tsmrpm_bench.sim.records import Cylinder  # noqa: E402
 from tsmrpm_bench.sim.render import root_view_target, snapshot  # noqa: E402
 from tsmrpm_bench.sim.scene import Scene  # noqa: E402
 from tsmrpm_bench.tasks import TASKS  # noqa: E402

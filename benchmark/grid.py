@@ -1,4 +1,7 @@
-"""The rope states of the paper's benchmark (Section V, Fig. 8): geometry and the test grid."""
+"""The rope states of the paper's benchmark (Section V, Fig. 8): geometry and the test grid.
+
+The grid is the test states of the paper's tasks, `straighten` and `wind` (:mod:`tasks`).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +10,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from tsmrpm_bench.sim.rope import RopeConfig
+from tsmrpm_bench.records import Column
+from tsmrpm_bench.sim.config import RopeConfig
 
 _ROPE = RopeConfig()  # the paper's rope: 40 cm in twenty segments
 
@@ -42,6 +46,15 @@ class RopeState:
         )
 
 
+# The columns of a row that name its rope state.
+ROPE_STATE_COLUMNS = (
+    Column("p0_x_m", "float", "root position P0, x (m)"),
+    Column("p0_y_m", "float", "root position P0, y (m)"),
+    Column("theta0_deg", "float", "root heading theta0 (deg)"),
+    Column("l0_m", "float", "length of the first side L0 (m)"),
+    Column("theta_c_deg", "float", "interior corner angle theta_c (deg)"),
+)
+
 TRAINING_STATE = RopeState(p0_x_m=0.0, p0_y_m=0.0, theta0_deg=0.0, l0_m=0.20, theta_c_deg=90.0)
 
 
@@ -70,6 +83,9 @@ class StateGrid:
 
     def __len__(self) -> int:
         return math.prod(len(axis) for axis in self._axes())
+
+    def __getitem__(self, index: int) -> RopeState:
+        return self.state(index)
 
     def _axes(self):
         return (self.p0_x_m, self.p0_y_m, self.theta0_deg, self.l0_m, self.theta_c_deg)

@@ -1,7 +1,12 @@
 """Transfer methods: each one object behind a small protocol, registered by name.
 
-A method declares the registration it plans from (a :class:`RegistrationRequest`, or None if
-it registers on its own) and turns a demonstration and an observation into a :class:`Plan`.
+A method is a frozen dataclass: its fields are its parameters, which a config's
+``[methods.NAME]`` table sets (or sweeps), and its `label` names it in tables. A method that
+has a field `rpm` (a :class:`tsmrpm.RPMConfig`) gets the config's ``[registration]``
+settings there; no other method is given them. Before each step of a trial the method
+declares the registration it plans from (a :class:`RegistrationRequest`, or None if it
+registers on its own) and turns the demonstration's step and the latest observation into a
+:class:`records.Plan`; with `observes_once` it plans every step on the first observation.
 Methods whose requests are equal share one registration per trial: the request is the key,
 so two methods share only what really is the same registration. A method's
 `registration_s` is that registration's time plus its own planning, i.e. what the method
@@ -17,60 +22,17 @@ from dataclasses import dataclass, replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from tsmrpm_bench.demonstration import Demonstration
 from tsmrpm_bench.plugins import Registry
+from tsmrpm_bench.records import Demonstration, DemoStep, Observation, Plan, PlannedGrasp
+from tsmrpm_bench.sim.records import Motion
 
 from tsmrpm import Registration, RPMConfig, TSMTransfer, tps_rpm, tsm_transfer
 from tsmrpm.transfer import warp_poses
 
 
 @dataclass(frozen=True)
-class Observation:
-    """What the robot knows of a test rope when it plans.
-
-    Attributes
-    ----------
-    points : (N', 2) array
-        The observed point cloud, root first. The root is always seen, where the root gripper
-        holds it (the robot knows its own gripper's position exactly).
-    rope_length_m : float
-        The physical rope's length, which a robot knows without seeing it.
-    """
-
-    points: np.ndarray
-    rope_length_m: float
-
-
-@dataclass(frozen=True)
-class Plan:
-    """What a method tells the robot: where to grasp the rope and where to take it.
-
-    Attributes
-    ----------
-    grasp_index : int
-        What the free arm grasps: an index into ``observation.points`` (`grasp_on` "points"),
-        or a node of the rope, 0 its root (`grasp_on` "rope"), for a method that plans on the
-        rope's nodes rather than on the points it saw.
-    waypoints : (T, 3) array
-        The free TCP's positions, one per demonstration frame.
-    yaws : (T,) array
-        The free gripper's yaw about the vertical at each waypoint.
-    grasp_on : {"points", "rope"}
-    """
-
-    grasp_index: int
-    waypoints: np.ndarray
-    yaws: np.ndarray
-    grasp_on: str = "points"
-
-    def __post_init__(self):
-        if self.grasp_on not in ("points", "rope"):
-            raise ValueError(f"Expected `grasp_on` 'points' or 'rope', got {self.grasp_on!r}.")
-
-
-@dataclass(frozen=True)
 class RegistrationRequest:
-    """TPS-RPM of the demonstration's first frame (planar) onto the observed points.
+    """TPS-RPM of a demonstration step's first frame (planar) onto the observed points.
 
     Equal requests are one registration: methods declaring the same request share it.
     """
@@ -78,9 +40,9 @@ class RegistrationRequest:
     config: RPMConfig
     fixed_pairs: tuple[tuple[int, int], ...] = ()
 
-    def register(self, demonstration: Demonstration, observation: Observation) -> Registration:
+    def register(self, step: DemoStep, observation: Observation) -> Registration:
         return tps_rpm(
-            demonstration.nodes[0, :, :2],
+            step.nodes[0, :, :2],
             observation.points,
             self.config,
             fixed_pairs=list(self.fixed_pairs) or None,
@@ -92,18 +54,21 @@ class Method(Protocol):
     """The protocol of a transfer method."""
 
     name: str
+    label: str
 
-    def registration(self, config: RPMConfig) -> RegistrationRequest | None:
-        """The shared registration this method plans from, under the run's `config`."""
+    def registration(self) -> RegistrationRequest | None:
+        """The shared registration this method plans from (any frozen object with
+        ``register(step, observation)``), or None."""
 
     def plan(
         self,
         demonstration: Demonstration,
+        step: int,
         observation: Observation,
         registration: Registration | None,
-        config: RPMConfig,
     ) -> Plan:
-        """The plan for `observation`; `registration` is the result of the request."""
+        """The plan of the demonstration's `step` for `observation`; `registration` is the
+        result of the request for that step."""
 
 
 METHODS: Registry[Method] = Registry("method")
@@ -113,14 +78,16 @@ def register_method(method: Method) -> Method:
     """Make `method` available by its name (to configs, `show` and the report)."""
     if not isinstance(method, Method):
         raise TypeError(
-            f"Expected a method with `name`, `registration` and `plan`, got {type(method)!r}."
+            "Expected a method with `name`, `label`, `registration` and `plan`, got "
+            f"{type(method)!r}."
         )
     return METHODS.register(method)
 
 
 @dataclass(frozen=True)
 class PlannedMethod:
-    """One method's outcome of planning: a plan and its cost, or the error that stopped it."""
+    """One method's outcome of planning a step: a plan and its cost, or the error that
+    stopped it."""
 
     plan: Plan | None
     registration_s: float
@@ -128,18 +95,19 @@ class PlannedMethod:
 
 
 def make_plans(
-    methods: tuple[str, ...],
+    methods: tuple[Method, ...],
     demonstration: Demonstration,
+    step: int,
     observation: Observation,
-    config: RPMConfig,
 ) -> dict[str, PlannedMethod]:
-    """Plan every method; a method that fails gets its error, and the others still plan."""
-    shared: dict[RegistrationRequest, tuple[Registration | None, float, Exception | None]] = {}
+    """Plan `step` with every method; a method that fails gets its error, and the others
+    still plan. Methods with equal requests share one registration."""
+    shared: dict[object, tuple[Registration | None, float, Exception | None]] = {}
     planned = {}
-    for name in methods:
-        method = METHODS.get(name)
+    for method in methods:
+        name = method.name
         try:
-            request = method.registration(config)
+            request = method.registration()
         except Exception as error:  # noqa: BLE001 - the method fails, the trial goes on
             planned[name] = PlannedMethod(None, float("nan"), error)
             continue
@@ -148,7 +116,7 @@ def make_plans(
             if request not in shared:
                 started = time.perf_counter()
                 try:
-                    result = request.register(demonstration, observation)
+                    result = request.register(demonstration.steps[step], observation)
                     shared[request] = (result, time.perf_counter() - started, None)
                 except Exception as error:  # noqa: BLE001 - every method sharing it fails
                     shared[request] = (None, time.perf_counter() - started, error)
@@ -158,11 +126,17 @@ def make_plans(
             continue
         started = time.perf_counter()
         try:
-            plan = method.plan(demonstration, observation, registration, config)
+            plan = method.plan(demonstration, step, observation, registration)
             planned[name] = PlannedMethod(plan, seconds + time.perf_counter() - started)
         except Exception as error:  # noqa: BLE001 - the method fails, the trial goes on
             planned[name] = PlannedMethod(None, seconds + time.perf_counter() - started, error)
     return planned
+
+
+def method_label(method: str) -> str:
+    """The label of the registered method `method` (its name where none is registered)."""
+    known = METHODS.items.get(method)
+    return getattr(known, "label", method) if known is not None else method
 
 
 def _root_pairs(anchored: bool) -> tuple[tuple[int, int], ...]:
@@ -173,18 +147,50 @@ def _yaws(rotations: np.ndarray) -> np.ndarray:
     return np.unwrap(np.arctan2(rotations[:, 1, 0], rotations[:, 0, 0]))
 
 
-def warped_plan(observation: Observation, positions: np.ndarray, rotations: np.ndarray) -> Plan:
+def step_plan(
+    step: DemoStep,
+    observation: Observation,
+    grasp_index: int,
+    waypoints: np.ndarray,
+    yaws: np.ndarray,
+    on: str = "points",
+) -> Plan:
+    """The plan of a transferred step: the step's moving arm grasps `grasp_index` (of the
+    observed points or of the rope, `on`) and follows `waypoints` (T, 3) at `yaws`; its other
+    grasps are on the root, where the root gripper holds it (observed point 0), and its
+    releases are the demonstration's."""
+    arm = step.moving_arm
+    grasps = []
+    for grasp in step.step.grasps:
+        if grasp.arm == arm:
+            grasps.append(PlannedGrasp(arm, grasp_index, float(yaws[0]), grasp.rigid, on))
+        elif grasp.node == 0:
+            root_yaw = observation.root_pose[2]
+            grasps.append(PlannedGrasp(grasp.arm, 0, root_yaw, grasp.rigid, "points"))
+        else:
+            raise ValueError(
+                f"Expected the demonstration's other grasps on the root, got node {grasp.node} "
+                f"by the {grasp.arm} arm: this method transfers one moving arm's grasp."
+            )
+    return Plan(tuple(grasps), (Motion(arm, waypoints, yaws),), step.step.releases)
+
+
+def warped_plan(
+    step: DemoStep, observation: Observation, positions: np.ndarray, rotations: np.ndarray
+) -> Plan:
     """The plan of a warped gripper trajectory (Eq. 8-9, by any registration): its waypoints
     and yaws; the grasp is the observed point nearest the first warped waypoint."""
     grasp = int(np.argmin(np.linalg.norm(observation.points - positions[0, :2], axis=1)))
-    return Plan(grasp, positions, _yaws(rotations))
+    return step_plan(step, observation, grasp, positions, _yaws(rotations))
 
 
-def tangent_plan(demonstration: Demonstration, transfer: TSMTransfer, grasp_on: str) -> Plan:
+def tangent_plan(step: DemoStep, observation: Observation, transfer: TSMTransfer, on: str) -> Plan:
     """The plan of a tangent space mapping (Eq. 11-13, by any registration): its planar path
     at the demonstration's heights, its grasp of Eq. (11) on the points or the rope."""
-    waypoints = np.hstack([transfer.positions, demonstration.tcp_positions[:, 2:]])
-    return Plan(transfer.grasp_index, waypoints, _yaws(transfer.rotations), grasp_on)
+    waypoints = np.hstack([transfer.positions, step.tcp_positions[0][:, 2:]])
+    return step_plan(
+        step, observation, transfer.grasp_index, waypoints, _yaws(transfer.rotations), on
+    )
 
 
 @dataclass(frozen=True)
@@ -193,14 +199,17 @@ class TpsRpm:
     the grasp is the observed point nearest the first warped waypoint."""
 
     name: str = "tps-rpm"
+    label: str = "TPS-RPM"
     anchored: bool = False  # the roots are known to correspond: fixed_pairs=[(0, 0)]
+    rpm: RPMConfig = RPMConfig()
 
-    def registration(self, config: RPMConfig) -> RegistrationRequest:
-        return RegistrationRequest(config, _root_pairs(self.anchored))
+    def registration(self) -> RegistrationRequest:
+        return RegistrationRequest(self.rpm, _root_pairs(self.anchored))
 
-    def plan(self, demonstration, observation, registration, config) -> Plan:
-        warped = warp_poses(registration, demonstration.tcp_positions, demonstration.tcp_rotations)
-        return warped_plan(observation, warped.positions, warped.rotations)
+    def plan(self, demonstration, step, observation, registration) -> Plan:
+        demo_step = demonstration.steps[step]
+        warped = warp_poses(registration, demo_step.tcp_positions[0], demo_step.tcp_rotations[0])
+        return warped_plan(demo_step, observation, warped.positions, warped.rotations)
 
 
 @dataclass(frozen=True)
@@ -217,54 +226,46 @@ class TsmRpm:
     """
 
     name: str = "tsm-rpm"
+    label: str = "TSM-RPM"
     anchored: bool = False
     variant: str = "cartesian"  # "cartesian" (Eq. 13, shares TPS-RPM's registration) or "tangent"
     known_length: bool = True
+    rpm: RPMConfig = RPMConfig()
 
-    def registration(self, config: RPMConfig) -> RegistrationRequest | None:
+    def __post_init__(self):
+        if self.variant not in ("cartesian", "tangent"):
+            raise ValueError(f"Expected `variant` 'cartesian' or 'tangent', got {self.variant!r}.")
+
+    def registration(self) -> RegistrationRequest | None:
         if self.variant != "cartesian":
             return None  # the tangent variant registers the tangent graphs itself
-        return RegistrationRequest(config, _root_pairs(self.anchored))
+        return RegistrationRequest(self.rpm, _root_pairs(self.anchored))
 
-    def plan(self, demonstration, observation, registration, config) -> Plan:
+    def plan(self, demonstration, step, observation, registration) -> Plan:
+        demo_step = demonstration.steps[step]
+        # The tangent graphs share the arc-length axis: one rotation start (Eq. 10).
+        tangent = self.variant != "cartesian"
         transfer = tsm_transfer(
-            demonstration.nodes[:, :, :2],
+            demo_step.nodes[:, :, :2],
             observation.points,
-            demonstration.grasp_index,
-            # The tangent graphs share the arc-length axis: one rotation start (Eq. 10).
-            config=config if self.variant == "cartesian" else replace(config, rotation_starts=1),
+            demo_step.grasp_index,
+            config=replace(self.rpm, rotation_starts=1) if tangent else self.rpm,
             variant=self.variant,
             fixed_pairs=list(_root_pairs(self.anchored)) or None,
             registration=registration,
             rope_length=observation.rope_length_m if self.known_length else None,
         )
-        return tangent_plan(demonstration, transfer, "rope" if self.known_length else "points")
+        return tangent_plan(
+            demo_step, observation, transfer, "rope" if self.known_length else "points"
+        )
 
 
 for _method in (
     TpsRpm(),
     TsmRpm(),
-    TsmRpm("tsm-rpm-paper", known_length=False),
-    TpsRpm("tps-rpm-anchored", anchored=True),
-    TsmRpm("tsm-rpm-anchored", anchored=True),
-    TsmRpm("tsm-rpm-tangent", variant="tangent"),
+    TsmRpm("tsm-rpm-paper", "TSM-RPM (observed length)", known_length=False),
+    TpsRpm("tps-rpm-anchored", "TPS-RPM (root anchored)", anchored=True),
+    TsmRpm("tsm-rpm-anchored", "TSM-RPM (root anchored)", anchored=True),
+    TsmRpm("tsm-rpm-tangent", "TSM-RPM (Eq. 10)", variant="tangent"),
 ):
     register_method(_method)
-
-
-def max_gripper_distance(root: np.ndarray, grasp: np.ndarray, waypoints: np.ndarray) -> float:
-    """The largest distance between the grippers along a plan as the robot moves it.
-
-    Parameters
-    ----------
-    root : (2,) array
-        Where the root gripper holds the rope (it holds still).
-    grasp : (2,) array
-        The rope node the free gripper grasps, where its path starts.
-    waypoints : (T, 3) array
-        The free gripper's waypoints, reached in straight lines. The distance is convex along
-        each line, so the largest is at a waypoint or at the grasp.
-    """
-    height = waypoints[0, 2]
-    path = np.vstack([np.r_[grasp, height], waypoints])
-    return float(np.linalg.norm(path - np.r_[root, height], axis=1).max())

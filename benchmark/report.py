@@ -31,7 +31,7 @@ from tsmrpm_bench.folder import FolderError, read_json
 from tsmrpm_bench.methods import METHODS
 from tsmrpm_bench.plugins import PluginError, load_plugins
 from tsmrpm_bench.rows import RowsError, trials_frame
-from tsmrpm_bench.sim.rope import RopeConfig
+from tsmrpm_bench.sim.config import RopeConfig
 from tsmrpm_bench.trial import COLUMNS
 
 from tsmrpm import RPMConfig

@@ -32,24 +32,14 @@ from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
-from tsmrpm_bench import folder
+from tsmrpm_bench import run_folder as folder
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import load_or_record
-from tsmrpm_bench.trial import (
-    COLUMNS,
-    RETRIED_STATUSES,
-    SETTING_COLUMNS,
-    STATE_COLUMNS,
-    TrialRow,
-    TrialRunner,
-    state_columns,
-)
+from tsmrpm_bench.records import Row, Status
+from tsmrpm_bench.run_folder import DEMOS, ROWS, RUN, STATES, TRIALS, logged_rows
+from tsmrpm_bench.tasks import TASKS, columns_of, identity
+from tsmrpm_bench.trial import TrialRunner
 from tsmrpm_bench.workers import exit_with_parent
-
-ROWS = "rows.csv"
-TRIALS = "trials.csv"
-STATES = "states.csv"
-RUN = "run.json"
 
 _MAX_FRUITLESS_POOLS = 3
 
@@ -70,16 +60,22 @@ def pool_broke(error: BaseException) -> bool:
 
 
 def write_states(config: BenchConfig, trial_ids: Iterable[int], out: Path) -> Path:
-    """`OUT/states.csv`: trial_id, the five state columns and the setting of every trial."""
+    """`OUT/states.csv`: trial_id, the state's columns and the settings of every trial."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / STATES
+    task = TASKS.get(config.task)
+    columns = [
+        "trial_id",
+        *(c.name for c in task.state_columns),
+        *(c.name for c in task.observation_model.columns),
+        "setting",
+    ]
     with path.open("w", newline="") as file:
         writer = csv.writer(file)
-        columns = ["trial_id", *STATE_COLUMNS, *SETTING_COLUMNS]
         writer.writerow(columns)
         for trial_id in trial_ids:
-            identity = state_columns(trial_id, config)
-            writer.writerow([identity[column] for column in columns])
+            cells = identity(config.trial(trial_id))
+            writer.writerow([cells[column] for column in columns])
     return path
 
 
@@ -112,10 +108,10 @@ def _writing(path: Path) -> Iterator[None]:
 class RowLog:
     """The append-only `rows.csv`: one line per finished row, flushed and fsynced."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, columns: list[str]):
         self.path = path
         header = _header(path)
-        if header and header != list(COLUMNS):
+        if header and header != columns:
             raise folder.FolderError(
                 f"{path} holds rows of another row format (its columns differ from this "
                 "version's); resume it with the version that wrote it, or choose another "
@@ -126,12 +122,12 @@ class RowLog:
                 _drop_torn_tail(path)
             fresh = not path.exists() or path.stat().st_size == 0
             self.file = path.open("a", newline="")
-            self.writer = csv.DictWriter(self.file, fieldnames=COLUMNS)
+            self.writer = csv.DictWriter(self.file, fieldnames=columns)
             if fresh:
                 self.writer.writeheader()
                 self.file.flush()
 
-    def append(self, rows: list[TrialRow]) -> None:
+    def append(self, rows: list[Row]) -> None:
         with _writing(self.path):
             self.writer.writerows(row.as_dict() for row in rows)
             self.file.flush()
@@ -140,14 +136,6 @@ class RowLog:
     def close(self) -> None:
         with suppress(OSError):  # what a full disk refused is lost with the states in flight
             self.file.close()
-
-
-def read_rows(path: Path) -> list[dict]:
-    """The complete rows of a rows or trials CSV."""
-    if not path.exists():
-        return []
-    with path.open(newline="") as file:
-        return [row for row in csv.DictReader(file) if None not in row.values()]
 
 
 def run_sweep(
@@ -203,10 +191,11 @@ def _sweep(
         )
     previous = folder.read_json(out / RUN)
     if resume:
-        folder.check_resumable(out, config, previous, read_rows(rows_path))
-    demo = load_or_record(out / "demos", config.task, config.demo_frames, config.simulation)
-    log = RowLog(rows_path)  # first, so that a torn last line is gone before counting
-    done = _finished_states(read_rows(rows_path), config.methods)
+        folder.check_resumable(out, config, previous, logged_rows(rows_path))
+    demo = load_or_record(out / DEMOS, config.task, config.demo_frames, config.simulation)
+    columns = [column.name for column in columns_of(TASKS.get(config.task))]
+    log = RowLog(rows_path, columns)  # first, so that a torn last line is gone before counting
+    done = _finished_states(logged_rows(rows_path), config.methods)
     todo = [t for t in trial_ids if t not in done]
     workers = max(1, min(workers, len(todo)))  # never more workers than states to run
     info = {
@@ -219,7 +208,7 @@ def _sweep(
         "started": _now(),
         **({"executor": executor_info} if executor_info else {}),
         **({"command": command} if command else {}),
-        **environment(),
+        **folder.environment(),
     }
     with _writing(out / RUN):
         folder.write_json(out / RUN, info)
@@ -229,7 +218,7 @@ def _sweep(
         runner = TrialRunner(config, demo)
         _run_all(todo, config, runner, workers, executor_factory, worker_lost, log, progress)
     except KeyboardInterrupt as interrupt:
-        finished = len(set(trial_ids) & _finished_states(read_rows(rows_path), config.methods))
+        finished = len(set(trial_ids) & _finished_states(logged_rows(rows_path), config.methods))
         info.update(interrupted=_now(), trials_done=finished, wall_s=time.time() - started)
         with suppress(OSError):
             folder.write_json(out / RUN, info)
@@ -239,7 +228,9 @@ def _sweep(
     wanted = set(trial_ids)
     with _writing(out / TRIALS):
         rows = _write_trials(
-            out / TRIALS, [r for r in read_rows(rows_path) if int(r["trial_id"]) in wanted]
+            out / TRIALS,
+            [r for r in logged_rows(rows_path) if int(r["trial_id"]) in wanted],
+            columns,
         )
     statuses: dict[str, int] = {}
     for row in rows:
@@ -259,7 +250,7 @@ def _sweep(
 def _run_all(todo, config, runner, workers, executor_factory, worker_lost, log, progress):
     total, finished = len(todo), 0
 
-    def record(rows: list[TrialRow]) -> None:
+    def record(rows: list[Row]) -> None:
         nonlocal finished
         log.append(rows)
         finished += 1
@@ -366,14 +357,15 @@ def _describe(error: BaseException) -> str:
     return f"{type(error).__name__}: {error}".replace("\n", " ")
 
 
-def _crash_rows(trial_id: int, config: BenchConfig) -> list[TrialRow]:
-    base = state_columns(trial_id, config)
+def _crash_rows(trial_id: int, config: BenchConfig) -> list[Row]:
+    columns = columns_of(TASKS.get(config.task))
+    base = identity(config.trial(trial_id))
     message = (
         "the worker process died running this state, twice (killed from outside, or by the "
         "state's physics); a resumed run tries it again"
     )
     return [
-        TrialRow(**base, method=m, status=RETRIED_STATUSES[0], error=message)
+        Row(columns, **base, method=m, status=Status.WORKER_DIED, error=message)
         for m in config.methods
     ]
 
@@ -385,18 +377,18 @@ def _finished_states(rows: list[dict], methods: tuple[str, ...]) -> set[int]:
         latest[int(row["trial_id"]), row["method"]] = row["status"]
     seen: dict[int, set[str]] = {}
     for (trial_id, method), status in latest.items():
-        if status not in RETRIED_STATUSES:
+        if not Status(status).retried:
             seen.setdefault(trial_id, set()).add(method)
     return {trial_id for trial_id, done in seen.items() if set(methods) <= done}
 
 
-def _write_trials(path: Path, rows: list[dict]) -> list[dict]:
+def _write_trials(path: Path, rows: list[dict], columns: list[str]) -> list[dict]:
     """Write the rows sorted by (trial_id, method), one per pair; returns them."""
     unique = {(int(r["trial_id"]), r["method"]): r for r in rows}
     ordered = [unique[key] for key in sorted(unique)]
     temporary = path.with_suffix(".tmp")
     with temporary.open("w", newline="") as file:
-        writer = csv.DictWriter(file, fieldnames=COLUMNS)
+        writer = csv.DictWriter(file, fieldnames=columns)
         writer.writeheader()
         writer.writerows(ordered)
     temporary.replace(path)
@@ -416,56 +408,6 @@ def _header(path: Path) -> list[str]:
         return []
     with path.open(newline="") as file:
         return next(csv.reader(file), [])
-
-
-def environment() -> dict:
-    """Package versions, git commit and machine, for run.json."""
-    versions = {}
-    for package in ("tsmrpm", "numpy", "scipy", "numba", "pybullet"):
-        try:
-            versions[package] = metadata.version(package)
-        except metadata.PackageNotFoundError:
-            versions[package] = "not installed"
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=Path(__file__).parent,
-        ).stdout.strip()
-        dirty = bool(
-            subprocess.run(
-                ["git", "status", "--porcelain", "--untracked-files=no"],
-                capture_output=True,
-                text=True,
-                check=True,
-                cwd=Path(__file__).parent,
-            ).stdout.strip()
-        )
-    except (OSError, subprocess.CalledProcessError):
-        commit, dirty = "unknown", None
-    return {
-        "versions": versions,
-        "python": sys.version.split()[0],
-        "git_commit": commit,
-        "git_uncommitted_changes": dirty,
-        "machine": {
-            "cpu_count": os.cpu_count(),
-            "platform": platform.platform(),
-            "cpu": compiled_for(),
-        },
-    }
-
-
-def compiled_for() -> str:
-    """The CPU the registration's kernels are compiled for: LLVM's name of this one (e.g.
-    "znver2") unless NUMBA_CPU_NAME names another. On one such CPU the rows are reproduced bit
-    for bit; code compiled for another rounds differently."""
-    import numba
-    from llvmlite import binding
-
-    return numba.config.CPU_NAME or binding.get_host_cpu_name()
 
 
 def _now() -> str:

@@ -1,64 +1,193 @@
-"""Manipulation tasks: each one object that owns its fixtures, its scripted teacher and how a
-final shape is compared, registered by name as methods are (see :mod:`plugins`).
+"""Manipulation tasks: each one object that owns its trial, registered by name as methods are
+(see :mod:`plugins`).
 
-The scene knows no task: a task hands it fixtures as data (:class:`sim.fixtures.Cylinder`).
+A task owns
+- its test states (`states`): the paper's L grid for `straighten` and `wind`, or states
+  sampled from the run's seed (:class:`SampledStates`), and the columns that name a state;
+- its observation model (`observation_model`, set by the config's ``[observation]``): the
+  rope's nodes with noise and drops (:class:`records.NodeObservation`) by default;
+- its demonstration, as the steps its scripted teacher makes on the training rope
+  (`teacher`): grasps and releases by either arm, waypoints for one or both arms;
+- what stands in the scene beside the rope (`fixtures`), as data;
+- its scores (`scores`, typed columns of its own, and `score`), from which the report builds
+  its tables.
+
+The scene knows no task. A new task is one file that calls :func:`register_task`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
-from tsmrpm_bench.grid import TRAINING_STATE, RopeState
+from tsmrpm_bench.grid import ROPE_STATE_COLUMNS, TRAINING_STATE, RopeState, StateGrid
 from tsmrpm_bench.plugins import Registry
+from tsmrpm_bench.records import (
+    Column,
+    NodeObservation,
+    Scores,
+    Status,
+    Trial,
+    TrialResult,
+    error_message,
+    row_columns,
+)
 from tsmrpm_bench.sim.config import SimConfig
-from tsmrpm_bench.sim.fixtures import Cylinder
+from tsmrpm_bench.sim.records import Cylinder, Grasp, Motion, Step, root_frame
 
 from tsmrpm import RPMConfig, shape_distortion
 
 
-@dataclass(frozen=True)
-class TeacherPath:
-    """The scripted teacher's free-end waypoints (frames, 2) and gripper yaws (frames,)."""
-
-    waypoints: np.ndarray
-    yaws: np.ndarray
-
-
 @runtime_checkable
 class Task(Protocol):
-    """The protocol of a task."""
+    """The protocol of a task (:class:`RopeTask` gives the defaults)."""
 
     name: str
-    training_state: RopeState
+    training_state: Any
+    observation_model: type
+    state_columns: tuple[Column, ...]
+    scores: tuple[Column, ...]
+
+    def states(self, grid: StateGrid, seed: int) -> Sequence[Any]:
+        """The test states (each with `nodes(length_m, segments)` and `root_pose`), in
+        trial-id order; `grid` is the config's ``[grid]``."""
 
     def fixtures(self, nodes: np.ndarray, config: SimConfig) -> tuple[Cylinder, ...]:
         """What stands beside a rope lying at `nodes` (N + 1, 2), in training and at test."""
 
-    def teacher(self, frames: int, config: SimConfig) -> TeacherPath:
-        """The demonstration's free-end path on the training rope, `frames` waypoints."""
+    def teacher(self, frames: int, config: SimConfig) -> tuple[Step, ...]:
+        """The demonstration's steps on the training rope, `frames` waypoints a motion."""
 
-    def distortion(self, demonstrated: np.ndarray, final: np.ndarray, config: RPMConfig) -> float:
-        """How far a trial's final rope (N + 1, 3), in its root's frame, is from the
-        demonstration's final rope (N + 1, 3); 0 for the same shape.
-
-        A task may also define ``paper_distortion(demonstrated, final, config)``, the measure
-        the paper reports; without it, :func:`task_paper_distortion` calls `distortion` with
-        the plain algorithm's settings (:data:`PLAIN_SETTINGS`)."""
+    def score(self, result: TrialResult) -> Scores:
+        """The values of the task's `scores` columns for one trial; `result.execution` is
+        None where the first step could not be executed."""
 
 
 TASKS: Registry[Task] = Registry("task")
+
+
+def columns_of(task: Task) -> tuple[Column, ...]:
+    """The columns of `task`'s rows."""
+    return row_columns(task.state_columns, task.observation_model.columns, task.scores)
+
+
+def identity(trial: Trial) -> dict:
+    """The cells that identify a trial's rows: its id, task, state, observation settings,
+    swept settings and the config's fingerprint."""
+    cells = {"trial_id": trial.trial_id, "task": trial.task, "config_id": trial.config_id}
+    for column in TASKS.get(trial.task).state_columns:
+        cells[column.name] = getattr(trial.state, column.name)
+    for column in trial.observation.columns:
+        cells[column.name] = getattr(trial.observation, column.name)
+    cells["setting"] = trial.setting
+    return cells
 
 
 def register_task(task: Task) -> Task:
     """Make `task` available by its name (to configs and the CLI)."""
     if not isinstance(task, Task):
         raise TypeError(
-            "Expected a task with `name`, `training_state`, `fixtures`, `teacher` and "
-            f"`distortion`, got {type(task)!r}."
+            "Expected a task with `name`, `training_state`, `observation_model`, "
+            "`state_columns`, `scores`, `states`, `fixtures`, `teacher` and `score` (see "
+            f"tsmrpm_bench.tasks.RopeTask), got {type(task)!r}."
         )
     return TASKS.register(task)
+
+
+@dataclass(frozen=True)
+class SampledStates(Sequence):
+    """`size` test states drawn from a seed: state i is ``sample(default_rng([seed, i]))``,
+    the same whatever else the run holds."""
+
+    size: int
+    seed: int
+    sample: Callable[[np.random.Generator], Any]
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, index):  # type: ignore[override]
+        if not 0 <= index < self.size:
+            raise IndexError(f"Expected a state index in [0, {self.size}), got {index}.")
+        return self.sample(np.random.default_rng([self.seed, index]))
+
+
+class RopeTask:
+    """Defaults of a task on the paper's rope: the L grid's states, the node observation, no
+    fixtures. A task subclasses it (as a frozen dataclass with `name` and `training_state`)
+    and gives its `teacher`, `scores` and `score`."""
+
+    observation_model: ClassVar[type] = NodeObservation
+    state_columns: ClassVar[tuple[Column, ...]] = ROPE_STATE_COLUMNS
+    scores: ClassVar[tuple[Column, ...]] = ()
+
+    def states(self, grid: StateGrid, seed: int) -> Sequence[Any]:
+        return grid
+
+    def fixtures(self, nodes, config) -> tuple[Cylinder, ...]:
+        return ()
+
+
+def one_grasp_step(state: RopeState, config: SimConfig, waypoints, yaws) -> Step:
+    """The paper's step: the root arm clamps the root, the free arm grasps the free end and
+    takes it through `waypoints` (T, 2 or 3) at `yaws` (T,)."""
+    yaws = np.asarray(yaws, dtype=float)
+    grasps = (
+        Grasp("root", 0, state.root_pose[2], rigid=True),
+        Grasp("free", config.rope.segments, yaws[0]),
+    )
+    return Step(grasps=grasps, motions=(Motion("free", np.asarray(waypoints), yaws),))
+
+
+# -- the paper's scores ----------------------------------------------------------------------
+
+SHAPE_UNIT = "1e-5 m²"
+PAPER_SCORES = (
+    Column(
+        "distortion_m2",
+        "float",
+        "objective of Eq. (1) registering the demonstration's final shape onto the trial's, "
+        "both in their root's frame, with the run's registration settings (m^2)",
+        summary="spread",
+        label="distortion",
+        scale=1e5,
+        unit=SHAPE_UNIT,
+    ),
+    Column(
+        "paper_distortion_m2",
+        "float",
+        "the same with the paper's plain algorithm (no affine regularisation, one start), the "
+        "measure of the paper's Table I (m^2)",
+        summary="spread",
+        label="paper's measure",
+        scale=1e5,
+        unit=SHAPE_UNIT,
+    ),
+    Column(
+        "max_gripper_distance_m",
+        "float",
+        "largest distance between the grippers along the plan (m)",
+    ),
+    Column(
+        "overstretched",
+        "bool",
+        "True when that distance exceeds the rope's length (the paper's criterion)",
+        summary="rate",
+    ),
+    Column(
+        "max_executed_distance_m", "float", "largest gripper distance the simulation reached (m)"
+    ),
+    Column("severed", "bool", "True when the simulated rope severed", summary="rate"),
+    Column(
+        "severed_frame", "int", "the waypoint being approached when it severed; empty if it did not"
+    ),
+    Column("grasp_index", "int", "the rope node the free arm grasped (0 = root)"),
+)
+
+# The paper's algorithm as written: no affine regularisation, one rotation start.
+PLAIN_SETTINGS = {"affine_regularization": 0.0, "rotation_starts": 1}
 
 
 def planar_distortion(demonstrated: np.ndarray, final: np.ndarray, config: RPMConfig) -> float:
@@ -67,20 +196,87 @@ def planar_distortion(demonstrated: np.ndarray, final: np.ndarray, config: RPMCo
     return shape_distortion(demonstrated[:, :2], final[:, :2], replace(config, rotation_starts=1))
 
 
-# The paper's algorithm as written: no affine regularisation, one rotation start.
-PLAIN_SETTINGS = {"affine_regularization": 0.0, "rotation_starts": 1}
+def max_gripper_distance(root: np.ndarray, grasp: np.ndarray, waypoints: np.ndarray) -> float:
+    """The largest distance between the grippers along a plan as the robot moves it.
+
+    Parameters
+    ----------
+    root : (2,) array
+        Where the root gripper holds the rope (it holds still).
+    grasp : (2,) array
+        The rope node the free gripper grasps, where its path starts.
+    waypoints : (T, 3) array
+        The free gripper's waypoints, reached in straight lines. The distance is convex along
+        each line, so the largest is at a waypoint or at the grasp.
+    """
+    height = waypoints[0, 2]
+    path = np.vstack([np.r_[grasp, height], waypoints])
+    return float(np.linalg.norm(path - np.r_[root, height], axis=1).max())
 
 
-def task_paper_distortion(
-    task: Task, demonstrated: np.ndarray, final: np.ndarray, config: RPMConfig
-) -> float:
-    """The paper's measure of a final shape: the task's own `paper_distortion` if it has one,
-    else its `distortion` with the plain algorithm of the paper (Eq. 1, no affine
-    regularisation, one start), the run's schedule otherwise kept."""
-    own = getattr(task, "paper_distortion", None)
-    if own is not None:
-        return own(demonstrated, final, config)
-    return task.distortion(demonstrated, final, replace(config, **PLAIN_SETTINGS))
+def to_root_frame(points: np.ndarray, root_pose) -> np.ndarray:
+    """Points (k, 3) with their planar part in the frame of the root pose (origin at P0, x
+    along theta0); the training rope's root frame is the world frame, so final shapes compare
+    directly."""
+    origin, rotation = root_frame(root_pose)
+    framed = np.array(points, dtype=float)
+    framed[:, :2] = (framed[:, :2] - origin) @ rotation
+    return framed
+
+
+class PaperScores:
+    """The paper's scores (Section V) of a one-step rope task: the planned and executed
+    gripper distance, overstretch and severing, and the final shape's distortion, ours and the
+    paper's measure. A task's `distortion` may be replaced (the default is
+    :func:`planar_distortion`), and `paper_distortion` with it."""
+
+    scores: ClassVar[tuple[Column, ...]] = PAPER_SCORES
+
+    def distortion(self, demonstrated: np.ndarray, final: np.ndarray, config: RPMConfig) -> float:
+        """How far a trial's final rope (N + 1, 3), in its root's frame, is from the
+        demonstration's final rope (N + 1, 3); 0 for the same shape."""
+        return planar_distortion(demonstrated, final, config)
+
+    def paper_distortion(
+        self, demonstrated: np.ndarray, final: np.ndarray, config: RPMConfig
+    ) -> float:
+        """The paper's measure: `distortion` with the plain algorithm (Eq. 1, no affine
+        regularisation, one start), the run's schedule otherwise kept."""
+        return self.distortion(demonstrated, final, replace(config, **PLAIN_SETTINGS))
+
+    def score(self, result: TrialResult) -> Scores:
+        trial, plan, observed = result.trial, result.plans[0], result.observed[0]
+        nodes = observed.nodes
+        motion = plan.motions[0]
+        grasp_index = next(g.node for g in plan.grasps if g.arm == motion.arm)
+        planned = max_gripper_distance(nodes[0], nodes[grasp_index], motion.waypoints)
+        values: dict[str, Any] = dict(
+            max_gripper_distance_m=planned,
+            overstretched=bool(trial.simulation.rope.is_overstretched(planned)),
+            grasp_index=grasp_index,
+        )
+        execution = result.execution
+        if execution is None:
+            return Scores(values)
+        values.update(
+            max_executed_distance_m=execution.max_executed_distance_m,
+            severed=bool(execution.severed),
+            severed_frame=execution.severed_frame if execution.severed else None,
+            distortion_m2=float("nan"),
+            paper_distortion_m2=float("nan"),
+        )
+        if execution.status != Status.OK:
+            return Scores(values)
+        demonstrated = result.demonstration.final_nodes
+        try:
+            final = to_root_frame(execution.final_nodes, trial.state.root_pose)
+            values["distortion_m2"] = self.distortion(demonstrated, final, trial.measure)
+            values["paper_distortion_m2"] = self.paper_distortion(
+                demonstrated, final, trial.measure
+            )
+        except Exception as failure:  # noqa: BLE001 - the measurements so far are kept
+            return Scores(values, f"shape distortion: {error_message(failure)}")
+        return Scores(values)
 
 
 # The straightening teacher never takes the free end farther from the root than this.
@@ -88,7 +284,7 @@ STRAIGHTEN_REACH = 0.99
 
 
 @dataclass(frozen=True)
-class Straighten:
+class Straighten(PaperScores, RopeTask):
     """Fig. 6: the free end moves until the rope is a straight line along the root's heading;
     the corner of the training L opens from theta_c to 180 deg, the far side kept straight,
     the free end never farther from the root than STRAIGHTEN_REACH of the rope's length."""
@@ -96,10 +292,7 @@ class Straighten:
     name: str = "straighten"
     training_state: RopeState = TRAINING_STATE
 
-    def fixtures(self, nodes, config) -> tuple[Cylinder, ...]:
-        return ()
-
-    def teacher(self, frames: int, config: SimConfig) -> TeacherPath:
+    def teacher(self, frames: int, config: SimConfig) -> tuple[Step, ...]:
         length, state = config.rope.length_m, self.training_state
         t = np.linspace(0.0, 1.0, frames)
         heading = np.radians(180.0 - state.theta_c_deg) * (1.0 - t)
@@ -107,14 +300,11 @@ class Straighten:
         ends = np.column_stack([state.l0_m + side * np.cos(heading), side * np.sin(heading)])
         reach = np.linalg.norm(ends, axis=1)
         ends *= np.minimum(1.0, STRAIGHTEN_REACH * length / reach)[:, None]
-        return TeacherPath(waypoints=ends, yaws=heading)
-
-    def distortion(self, demonstrated, final, config) -> float:
-        return planar_distortion(demonstrated, final, config)
+        return (one_grasp_step(state, config, ends, heading),)
 
 
 @dataclass(frozen=True)
-class Wind:
+class Wind(PaperScores, RopeTask):
     """Fig. 7: bend the rope 90 deg tightly around a vertical shaft that stands beside the
     rope's middle; the training rope lies straight along x."""
 
@@ -134,7 +324,7 @@ class Wind:
         x, y = self.shaft_position(nodes, config)
         return (Cylinder(float(x), float(y), self.shaft_radius_m, self.shaft_height_m),)
 
-    def teacher(self, frames: int, config: SimConfig) -> TeacherPath:
+    def teacher(self, frames: int, config: SimConfig) -> tuple[Step, ...]:
         """Swing the free end about the shaft until the far half has wrapped a quarter turn
         around it (the rope leaves the shaft's side heading +y), keeping 5 mm of slack."""
         length = config.rope.length_m
@@ -149,10 +339,7 @@ class Wind:
         )
         reach = np.linalg.norm(start) + t * (np.linalg.norm(end) - np.linalg.norm(start)) - 0.005
         ends = centre + reach[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
-        return TeacherPath(waypoints=ends, yaws=np.radians(90.0) * t)
-
-    def distortion(self, demonstrated, final, config) -> float:
-        return planar_distortion(demonstrated, final, config)
+        return (one_grasp_step(self.training_state, config, ends, np.radians(90.0) * t),)
 
 
 register_task(Straighten())

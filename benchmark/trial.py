@@ -1,311 +1,266 @@
-"""One trial: a test rope state, observed, planned by each method, executed and measured.
+"""One trial: a test rope state, observed before each step, planned by each method, executed
+and scored by its task.
 
-:func:`run_state` is the one trial path: the sweep and the replay both call it. It returns a
-:class:`TrialOutcome` per method, whose `row` is a typed :class:`TrialRow` (the CSV columns
-derive from its fields). Whatever goes wrong becomes the row's status and error message,
-never an exception: `error` (planning, execution or metric), `unplannable` (a plan the robot
-must not be sent: it grasps the root, which the other arm holds), or what the simulation
-says (`unreachable`, `sim_error`).
+:func:`run_trial` is the one trial path: the sweep and the replay both call it. It returns a
+:class:`TrialOutcome` per method, whose `row` is a typed :class:`records.Row` (the task's
+columns, :func:`columns_of`). The first step is planned by every method from one observation
+(methods with equal requests share its registration); each method's trial then runs its steps
+in one scene, observing the rope again before every later step. Whatever goes wrong becomes
+the row's status and error message, never an exception (:class:`records.Status`).
 """
 
 from __future__ import annotations
 
 import threading
 import time
-import traceback
 from collections.abc import Callable
 from contextlib import suppress
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass
 
 import numpy as np
 from tsmrpm_bench.config import BenchConfig
-from tsmrpm_bench.demonstration import Demonstration
-from tsmrpm_bench.grid import RopeState
-from tsmrpm_bench.methods import Observation, Plan, make_plans, max_gripper_distance
+from tsmrpm_bench.methods import PlannedMethod, make_plans
 from tsmrpm_bench.plugins import load_plugins
-from tsmrpm_bench.sim.execute import Execution, execute
-from tsmrpm_bench.sim.scene import Scene, root_frame
-from tsmrpm_bench.tasks import TASKS, task_paper_distortion
+from tsmrpm_bench.records import (
+    Demonstration,
+    Observed,
+    Plan,
+    Row,
+    Status,
+    Trial,
+    TrialResult,
+    error_message,
+)
+from tsmrpm_bench.sim.execute import Run
+from tsmrpm_bench.sim.records import Execution, Grasp, Step
+from tsmrpm_bench.sim.scene import Scene
+from tsmrpm_bench.tasks import TASKS, columns_of, identity
 
 
-@dataclass(frozen=True)
-class TrialRow:
-    """One row of trials.csv: a trial, i.e. a state (a grid point, `trial_id`) planned by one
-    method; SI units; None is an empty cell.
-
-    `distortion_m2` is the task's final-shape measure with the run's registration settings
-    (a sweep's first values, so that it is one measure across the sweep; m^2);
-    `paper_distortion_m2` is the paper's own measure, the objective of Eq. (1) with the plain
-    algorithm (no affine regularisation, one start), on the same root-framed shapes.
-    `overstretched` and `severed` are booleans; `severed_frame` is empty unless it severed.
-    `noise_std_m` and `drop_fraction` are the observation's; `setting` lists the values of a
-    config's swept settings for this trial ("noise_std_m=0.002; lam0=0.5"), empty without a
-    sweep. `config_id` is the fingerprint of the config that ran it
-    (:meth:`BenchConfig.fingerprint`).
-    """
-
-    trial_id: int
-    task: str
-    method: str
-    p0_x_m: float
-    p0_y_m: float
-    theta0_deg: float
-    l0_m: float
-    theta_c_deg: float
-    noise_std_m: float = 0.0
-    drop_fraction: float = 0.0
-    setting: str = ""
-    registration_s: float | None = None
-    distortion_m2: float | None = None
-    paper_distortion_m2: float | None = None
-    max_gripper_distance_m: float | None = None
-    overstretched: bool | None = None
-    max_executed_distance_m: float | None = None
-    severed: bool | None = None
-    severed_frame: int | None = None
-    grasp_index: int | None = None
-    ik_max_error_m: float | None = None
-    sim_steps: int | None = None
-    status: str = "ok"
-    error: str = ""
-    wall_s: float | None = None
-    config_id: str = ""
-
-    def as_dict(self) -> dict:
-        """The row as the CSV writes it."""
-        return {key: "" if value is None else value for key, value in asdict(self).items()}
-
-
-COLUMNS = tuple(f.name for f in fields(TrialRow))
-STATE_COLUMNS = ("p0_x_m", "p0_y_m", "theta0_deg", "l0_m", "theta_c_deg")
-SETTING_COLUMNS = ("noise_std_m", "drop_fraction", "setting")
-TIMING_COLUMNS = ("registration_s", "wall_s")
-# Statuses of a state that did not finish: the worker running it died (killed from outside,
-# or by the state itself); a resumed run tries it again.
-RETRIED_STATUSES = ("worker_died",)
-
-
-@dataclass(frozen=True)
-class ObservedState:
-    """A test rope and what the robot sees of it.
-
-    Attributes
-    ----------
-    observation : Observation
-        What the methods plan from.
-    node_indices : (N',) array
-        The rope node each observed point belongs to.
-    nodes : (N + 1, 2) array
-        Where the rope's nodes really are.
-    """
-
-    observation: Observation
-    node_indices: np.ndarray
-    nodes: np.ndarray
-
-
-def observe(state: RopeState, grid_index: int, config: BenchConfig) -> ObservedState:
-    """Observe the test rope of `state` with `config`'s noise and dropped points, seeded per
-    state with ``np.random.default_rng([seed, grid_index])`` (so every swept setting of a state
-    sees the same draws, scaled: paired comparisons); the root is always seen, exactly where
-    the root gripper holds it."""
-    rope = config.simulation.rope
-    nodes = state.nodes(rope.length_m, rope.segments)
-    rng = np.random.default_rng([config.seed, grid_index])
-    noisy = nodes + rng.normal(0.0, config.noise_std_m, nodes.shape)
-    kept = np.flatnonzero(
-        (rng.random(len(nodes)) >= config.drop_fraction) | (np.arange(len(nodes)) == 0)
-    )
-    noisy[0] = nodes[0]  # where the root gripper holds the rope: known exactly
-    observation = Observation(points=noisy[kept], rope_length_m=rope.length_m)
-    return ObservedState(observation=observation, node_indices=kept, nodes=nodes)
+def observe(trial: Trial, nodes: np.ndarray, step: int) -> Observed:
+    """Observe the rope lying at `nodes` before `step` with the trial's observation model,
+    seeded with ``default_rng([seed, state_index])`` for the first step (so every swept
+    setting of a state sees the same draws, scaled: paired comparisons) and
+    ``[seed, state_index, step]`` for a later one."""
+    key = [trial.seed, trial.state_index] + ([step] if step else [])
+    rng = np.random.default_rng(key)
+    rope = trial.simulation.rope
+    return trial.observation.observe(nodes, rng, rope.length_m, trial.state.root_pose)
 
 
 @dataclass(frozen=True)
 class TrialOutcome:
-    """Everything one (state, method) trial produced: its row, and where they exist the plan
-    and the execution (with the rope at every frame)."""
+    """Everything one (trial, method) produced: its row, and where they exist the
+    observations and plans of its steps and the execution (with the rope at every frame)."""
 
-    row: TrialRow
-    observed: ObservedState | None
-    plan: Plan | None
+    row: Row
+    observed: tuple[Observed, ...]
+    plans: tuple[Step, ...]
     execution: Execution | None
 
+    @property
+    def plan(self) -> Step | None:
+        """The first step's plan."""
+        return self.plans[0] if self.plans else None
 
-def run_state(
-    trial_id: int,
-    config: BenchConfig,
+
+def run_trial(
+    trial: Trial,
     demo: Demonstration,
     scene: Scene,
     methods: tuple[str, ...] | None = None,
     on_tick: Callable[[], None] | None = None,
 ) -> list[TrialOutcome]:
-    """Observe state `trial_id`, plan it with each of `methods` (default: the config's),
-    execute and measure each plan. A row's `wall_s` is its own execution and metric plus an
-    equal share of the state's observation and planning."""
-    methods = config.methods if methods is None else methods
-    setting, state, grid_index = config.trial(trial_id)
-    base = state_columns(trial_id, config)
-    _warm_up(methods, demo, state, grid_index, setting)
+    """Run `trial` with each of `methods` (default: all of the trial's). A row's `wall_s` is
+    its own execution and scores plus an equal share of the first observation and planning."""
+    chosen = trial.methods if methods is None else tuple(trial.method(m) for m in methods)
+    task = TASKS.get(trial.task)
+    columns = columns_of(task)
+    base = identity(trial)
+    nodes = trial.state.nodes(trial.simulation.rope.length_m, trial.simulation.rope.segments)
+    _warm_up(chosen, demo, trial, nodes)
     started = time.perf_counter()
     try:
-        observed = observe(state, grid_index, setting)
-        plans = make_plans(methods, demo, observed.observation, setting.registration)
+        observed = observe(trial, nodes, 0)
+        plans = make_plans(chosen, demo, 0, observed.observation)
     except Exception as error:  # noqa: BLE001 - a failed trial is a row
         seconds = time.perf_counter() - started
         return [
             TrialOutcome(
-                TrialRow(**base, method=m, status="error", error=_message(error), wall_s=seconds),
+                Row(
+                    columns,
+                    **base,
+                    method=m.name,
+                    status=Status.ERROR,
+                    error=error_message(error),
+                    wall_s=seconds,
+                ),
+                (),
+                (),
                 None,
-                None,
-                None,
-            )
-            for m in methods
+            )  # fmt: skip
+            for m in chosen
         ]
-    shared_s = (time.perf_counter() - started) / len(methods)
+    shared_s = (time.perf_counter() - started) / len(chosen)
     outcomes = []
-    for method in methods:
+    for method in chosen:
         method_started = time.perf_counter()
-        planned = plans[method]
-        if planned.error is not None:
-            row = TrialRow(**base, method=method, status="error", error=_message(planned.error))
-            outcome = TrialOutcome(row, observed, None, None)
-        else:
-            try:
-                outcome = _execute(
-                    base, method, planned.plan, planned.registration_s, state, observed, demo,
-                    config, scene, on_tick,
-                )  # fmt: skip
-            except Exception as error:  # noqa: BLE001 - a failed trial is a row
-                row = TrialRow(**base, method=method, status="error", error=_message(error))
-                outcome = TrialOutcome(row, observed, planned.plan, None)
+        try:
+            outcome = _MethodTrial(
+                trial, task, columns, base, method, demo, scene, nodes, on_tick
+            ).run(observed, plans[method.name])
+        except Exception as error:  # noqa: BLE001 - a failed trial is a row
+            row = Row(columns, **base, method=method.name, status=Status.ERROR,
+                      error=error_message(error))  # fmt: skip
+            outcome = TrialOutcome(row, (observed,), (), None)
         wall_s = time.perf_counter() - method_started + shared_s
-        outcomes.append(replace(outcome, row=replace(outcome.row, wall_s=wall_s)))
+        outcomes.append(TrialOutcome(outcome.row.replace(wall_s=wall_s), *_rest(outcome)))
     return outcomes
 
 
-# (methods, registration settings) planned once in this process (and thread) by _warm_up.
+def _rest(outcome: TrialOutcome) -> tuple:
+    return outcome.observed, outcome.plans, outcome.execution
+
+
+class _MethodTrial:
+    """One method's trial of several steps in one scene."""
+
+    def __init__(self, trial, task, columns, base, method, demo, scene, nodes, on_tick):
+        self.trial, self.task, self.columns, self.base = trial, task, columns, base
+        self.method, self.demo, self.scene, self.nodes = method, demo, scene, nodes
+        self.on_tick = on_tick
+        self.observed: list[Observed] = []
+        self.plans: list[Step] = []
+        self.registration_s = 0.0
+
+    def row(self, **cells) -> Row:
+        return Row(self.columns, **self.base, method=self.method.name, **cells)
+
+    def run(self, first: Observed, planned: PlannedMethod) -> TrialOutcome:
+        run: Run | None = None
+        ended: Execution | None = None
+        for index in range(len(self.demo.steps)):
+            if index == 0:
+                observed = first
+            else:
+                if getattr(self.method, "observes_once", False):
+                    observed = first
+                else:
+                    observed = observe(self.trial, run.nodes()[:, : first.nodes.shape[1]], index)
+                planned = make_plans((self.method,), self.demo, index, observed.observation)[
+                    self.method.name
+                ]
+            self.observed.append(observed)
+            if planned.error is not None:
+                return self.failed(Status.ERROR, error_message(planned.error), run)
+            self.registration_s += planned.registration_s
+            step = self.resolve(planned.plan, observed)
+            self.plans.append(step)
+            if problem := _held_twice(step, run):
+                return self.failed(Status.UNPLANNABLE, problem, run)
+            if run is None:
+                fixtures = self.task.fixtures(self.nodes, self.trial.simulation)
+                run = Run.start(
+                    self.scene, self.nodes, self.trial.state.root_pose, fixtures, self.on_tick
+                )
+            ended = run.perform(step)
+            if ended is not None:
+                break
+        return self.finish(ended or run.result())
+
+    def resolve(self, plan: Plan, observed: Observed) -> Step:
+        """The plan as sent to the robot: its grasps on rope nodes."""
+        segments = self.trial.simulation.rope.segments
+        grasps = []
+        for grasp in plan.grasps:
+            on_rope = grasp.on == "rope"
+            node = int(grasp.index if on_rope else observed.node_indices[grasp.index])
+            if not 0 <= node <= segments:
+                raise ValueError(f"Expected the plan's grasp on a rope node in [1, {segments}], "
+                                 f"got node {node}.")  # fmt: skip
+            grasps.append(Grasp(grasp.arm, node, grasp.yaw, grasp.rigid))
+        return Step(plan.releases, tuple(grasps), plan.motions)
+
+    def result(self, execution: Execution | None) -> TrialResult:
+        return TrialResult(
+            self.trial, self.demo, tuple(self.observed), tuple(self.plans), execution
+        )
+
+    def failed(self, status: Status, message: str, run: Run | None) -> TrialOutcome:
+        """A trial whose step could not be planned or sent: the scores of what was planned
+        and, after a first step, executed."""
+        if not self.plans:
+            row = self.row(status=status, error=message)
+            return TrialOutcome(row, tuple(self.observed), (), None)
+        execution = run.result() if run is not None else None
+        scores = self.task.score(self.result(execution))
+        cells = dict(scores.values)
+        if execution is not None:
+            cells.update(ik_max_error_m=execution.ik_max_error_m, sim_steps=execution.steps)
+        row = self.row(registration_s=self.registration_s, **cells, status=status, error=message)
+        return TrialOutcome(row, tuple(self.observed), tuple(self.plans), execution)
+
+    def finish(self, execution: Execution) -> TrialOutcome:
+        scores = self.task.score(self.result(execution))
+        status, error = Status(execution.status), execution.error
+        if scores.error and status == Status.OK:
+            status, error = Status.ERROR, scores.error
+        row = self.row(
+            registration_s=self.registration_s,
+            **scores.values,
+            ik_max_error_m=execution.ik_max_error_m,
+            sim_steps=execution.steps,
+            status=status,
+            error=error,
+        )
+        return TrialOutcome(row, tuple(self.observed), tuple(self.plans), execution)
+
+
+def _held_twice(step: Step, run: Run | None) -> str:
+    """Why `step` must not be sent: it grasps a node another arm holds (after the step's
+    releases), or two arms grasp one node; empty when it may be."""
+    holding = {} if run is None else dict(run.held_nodes())
+    for arm in step.releases:
+        holding.pop(arm, None)
+    for grasp in step.grasps:
+        holding.pop(grasp.arm, None)
+    for grasp in step.grasps:
+        other = next((arm for arm, node in holding.items() if node == grasp.node), None)
+        if other is not None:
+            where = "the root" if grasp.node == 0 else f"node {grasp.node}"
+            return f"the plan grasps {where}, which the other arm holds"
+        holding[grasp.arm] = grasp.node
+    return ""
+
+
+# (methods, their settings) planned once in this process (and thread) by _warm_up.
 _WARMED = threading.local()
 
 
-def _warm_up(methods, demo, state, grid_index, setting) -> None:
-    """Plan `state` once, untimed, the first time this process plans `methods` with these
-    registration settings: the compiled registration's first call loads its kernels (on a
-    new machine compiles them, tens of seconds), which is no part of a registration's time.
-    Planning is deterministic, so the timed planning that follows is unchanged."""
+def _warm_up(methods, demo, trial, nodes) -> None:
+    """Plan the trial's first step once, untimed, the first time this process plans these
+    methods: the compiled registration's first call loads its kernels (on a new machine
+    compiles them, tens of seconds), which is no part of a registration's time. Planning is
+    deterministic, so the timed planning that follows is unchanged."""
     warmed = getattr(_WARMED, "keys", None)
     if warmed is None:
         warmed = _WARMED.keys = set()
-    key = (methods, setting.registration)
-    if key in warmed:
+    if methods in warmed:
         return
-    warmed.add(key)
+    warmed.add(methods)
     with suppress(Exception):  # the timed planning meets it again and records it
-        observation = observe(state, grid_index, setting).observation
-        make_plans(methods, demo, observation, setting.registration)
-
-
-def _execute(
-    base, method, plan: Plan, registration_s, state, observed, demo, config, scene, on_tick
-) -> TrialOutcome:
-    rope, task = config.simulation.rope, TASKS.get(config.task)
-    nodes = observed.nodes
-    on_rope = plan.grasp_on == "rope"
-    grasp_index = int(plan.grasp_index if on_rope else observed.node_indices[plan.grasp_index])
-    if not 0 <= grasp_index <= rope.segments:
-        raise ValueError(f"Expected the plan's grasp on a rope node in [1, {rope.segments}], "
-                         f"got node {grasp_index}.")  # fmt: skip
-    planned_distance = max_gripper_distance(nodes[0], nodes[grasp_index], plan.waypoints)
-    planned = dict(
-        registration_s=registration_s,
-        max_gripper_distance_m=planned_distance,
-        overstretched=bool(rope.is_overstretched(planned_distance)),
-        grasp_index=grasp_index,
-    )
-    if grasp_index == 0:
-        message = "the plan grasps the root, which the other arm holds"
-        row = TrialRow(**base, method=method, **planned, status="unplannable", error=message)
-        return TrialOutcome(row, observed, plan, None)
-    result = execute(
-        scene,
-        nodes,
-        state.root_pose,
-        grasp_index,
-        plan.waypoints,
-        plan.yaws,
-        fixtures=task.fixtures(nodes, config.simulation),
-        on_tick=on_tick,
-    )
-    status, error = result.status, result.error
-    distortion = paper_distortion = float("nan")
-    if status == "ok":
-        try:
-            final = _to_root_frame(result.final_nodes, state.root_pose)
-            distortion = task.distortion(demo.final_nodes, final, config.registration)
-            paper_distortion = task_paper_distortion(
-                task, demo.final_nodes, final, config.registration
-            )
-        except Exception as failure:  # noqa: BLE001 - the measurements so far are kept
-            status, error = "error", f"shape distortion: {_message(failure)}"
-    row = TrialRow(
-        **base,
-        method=method,
-        **planned,
-        distortion_m2=distortion,
-        paper_distortion_m2=paper_distortion,
-        max_executed_distance_m=result.max_executed_distance_m,
-        severed=bool(result.severed),
-        severed_frame=result.severed_frame if result.severed else None,
-        ik_max_error_m=result.ik_max_error_m,
-        sim_steps=result.steps,
-        status=status,
-        error=error,
-    )
-    return TrialOutcome(row, observed, plan, result)
-
-
-def state_columns(trial_id: int, config: BenchConfig) -> dict:
-    """The columns that identify a row's trial: its id, task, the five state values, the
-    observation's settings, the swept settings' values and the config's fingerprint."""
-    setting, state, _ = config.trial(trial_id)
-    swept = config.settings[trial_id // len(config.grid)]
-    base = {"trial_id": trial_id, "task": config.task, "config_id": config.fingerprint()}
-    base.update({column: getattr(state, column) for column in STATE_COLUMNS})
-    base.update(
-        noise_std_m=setting.noise_std_m,
-        drop_fraction=setting.drop_fraction,
-        setting="; ".join(f"{key.split('.', 1)[1]}={value}" for key, value in swept.items()),
-    )
-    return base
-
-
-def _to_root_frame(points: np.ndarray, root_pose) -> np.ndarray:
-    """Points (k, 3) with their planar part in the frame of the root pose (origin at P0, x
-    along theta0); the training rope's root frame is the world frame, so final shapes compare
-    directly."""
-    origin, rotation = root_frame(root_pose)
-    framed = np.array(points, dtype=float)
-    framed[:, :2] = (framed[:, :2] - origin) @ rotation
-    return framed
-
-
-def _message(error: Exception) -> str:
-    """One line: the exception and where it was raised."""
-    frame = traceback.extract_tb(error.__traceback__)[-1] if error.__traceback__ else None
-    where = f" ({frame.filename.rsplit('/', 1)[-1]}:{frame.lineno})" if frame else ""
-    return f"{type(error).__name__}: {error}{where}".replace("\n", " ")
+        make_plans(methods, demo, 0, observe(trial, nodes, 0).observation)
 
 
 def replay(
-    trial_id: int,
+    trial: Trial,
     method: str,
-    config: BenchConfig,
     demo: Demonstration,
     scene: Scene,
     on_tick: Callable[[], None] | None = None,
 ) -> TrialOutcome:
-    """Run one (state, method) trial again, as the sweep does; its outcome."""
-    return run_state(trial_id, config, demo, scene, methods=(method,), on_tick=on_tick)[0]
+    """Run one (trial, method) again, as the sweep does; its outcome."""
+    return run_trial(trial, demo, scene, methods=(method,), on_tick=on_tick)[0]
 
 
 _PROCESS = threading.local()  # per process (and thread): the scenes a TrialRunner built
@@ -313,7 +268,7 @@ _PROCESS = threading.local()  # per process (and thread): the scenes a TrialRunn
 
 @dataclass(frozen=True)
 class TrialRunner:
-    """The sweep's picklable task: the rows of one state. Any `concurrent.futures.Executor`
+    """The sweep's picklable task: the rows of one trial. Any `concurrent.futures.Executor`
     runs it; in each process (thread, for a thread pool) it loads the config's plug-ins, limits
     BLAS to one thread (threaded BLAS sums in a varying order, which would make rows differ in
     their last digits) and builds its scene once."""
@@ -321,19 +276,19 @@ class TrialRunner:
     config: BenchConfig
     demonstration: Demonstration
 
-    def __call__(self, trial_id: int) -> list[TrialRow]:
-        scene = self._scene()
-        outcomes = run_state(trial_id, self.config, self.demonstration, scene)
+    def __call__(self, trial_id: int) -> list[Row]:
+        load_plugins(self.config.plugins)  # before the trial's methods are looked up
+        trial = self.config.trial(trial_id)
+        outcomes = run_trial(trial, self.demonstration, self._scene(trial))
         return [outcome.row for outcome in outcomes]
 
-    def _scene(self) -> Scene:
+    def _scene(self, trial: Trial) -> Scene:
         scenes = getattr(_PROCESS, "scenes", None)
         if scenes is None:
             from threadpoolctl import threadpool_limits
 
             threadpool_limits(1)
             scenes = _PROCESS.scenes = {}
-        if self.config.simulation not in scenes:
-            load_plugins(self.config.plugins)
-            scenes[self.config.simulation] = Scene(self.config.simulation)
-        return scenes[self.config.simulation]
+        if trial.simulation not in scenes:
+            scenes[trial.simulation] = Scene(trial.simulation)
+        return scenes[trial.simulation]

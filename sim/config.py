@@ -1,12 +1,101 @@
-"""Settings of the simulated scene: physics, rope, layout of the arms, grasping and motion."""
+"""Settings of the simulated scene: physics, rope, layout of the arms, grasping and motion.
+
+Plain records (NumPy only): the harness's configs and reports read them without PyBullet.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from tsmrpm_bench.sim.rope import RopeConfig
-
 from tsmrpm._validation import check_config_fields, check_field_ranges
+
+OVERSTRETCH_ROUNDING_M = 1e-9
+MAX_SEGMENTS = 200  # a rope of more links costs a PyBullet step beyond the benchmark's budget
+
+
+@dataclass(frozen=True)
+class RopeConfig:
+    """Physical settings of the rope (SI units).
+
+    Attributes
+    ----------
+    segments : int
+        Number of rigid segments (the paper: 20).
+    segment_length_m : float
+        Length of each segment (the paper: 2 cm).
+    radius_m : float
+        Radius of the segments' cylinders.
+    segment_mass_kg : float
+        Mass of each segment (about 1.4 g: a 5 mm radius cord of density ~1100 kg/m^3).
+    joint_damping : float
+        PyBullet joint damping of every spherical joint. It acts on gram-scale segments of
+        ~5e-8 kg m^2: values near 0.5 make the explicit damping unstable and the rope explodes.
+    bending_friction_nm : float
+        Maximum torque of the velocity motor on every joint (bending resistance); 0, the
+        default, turns the motors off.
+    lateral_friction : float
+        Coulomb friction coefficient against the table.
+    rolling_friction, spinning_friction : float
+        Without them the segments roll about their own axes (the spherical joints allow the
+        twist) and a rope left on the table creeps by centimetres; 1e-3 holds it within 0.1 mm.
+    linear_damping, angular_damping : float
+        PyBullet's velocity damping of each segment (its defaults).
+    inertia_scale : float
+        Each segment gets the isotropic rotational inertia m (3 r^2 + L^2) / 12 times this.
+        A solid 2 cm x 5 mm cylinder of 1.4 g has about 2e-8 kg m^2 about its axis, and the
+        twist of such links on spherical joints makes the grasped chain diverge within a
+        tenth of a second when dragged at 0.1 m/s; 100 keeps it stable up to being pulled taut.
+        The rope moves quasi-statically on the table, where rotational inertia barely matters.
+    shape : str
+        "cylinder" (the paper's) or "capsule".
+    """
+
+    segments: int = 20
+    segment_length_m: float = 0.02
+    radius_m: float = 0.005
+    segment_mass_kg: float = 0.0014
+    joint_damping: float = 1e-4
+    bending_friction_nm: float = 0.0
+    lateral_friction: float = 0.5
+    rolling_friction: float = 1e-3
+    spinning_friction: float = 1e-3
+    linear_damping: float = 0.04
+    angular_damping: float = 0.04
+    inertia_scale: float = 100.0
+    shape: str = "cylinder"
+
+    def __post_init__(self):
+        check_config_fields(
+            self,
+            positive=("segment_length_m", "radius_m", "segment_mass_kg", "inertia_scale"),
+            non_negative=(
+                "joint_damping",
+                "bending_friction_nm",
+                "lateral_friction",
+                "rolling_friction",
+                "spinning_friction",
+                "linear_damping",
+                "angular_damping",
+            ),
+            integers={"segments": (2, MAX_SEGMENTS)},
+        )
+        # The rope lies on the table's 1 m x 1 m workspace (assets/table).
+        check_field_ranges(self, {"segment_length_m": (1e-3, 1.0 / self.segments)})
+        if self.shape not in ("cylinder", "capsule"):
+            raise ValueError(
+                f"RopeConfig.shape must be 'cylinder' or 'capsule', got {self.shape!r}."
+            )
+
+    @property
+    def length_m(self) -> float:
+        """Total rope length."""
+        return self.segments * self.segment_length_m
+
+    def is_overstretched(self, gripper_distance_m: float) -> bool:
+        """The paper's criterion (Section V): grippers farther apart than the rope is long, by
+        more than rounding (a straight rope's end lies its length from the root, give or take
+        1e-16 m: that is no overstretch)."""
+        return bool(gripper_distance_m > self.length_m + OVERSTRETCH_ROUNDING_M)
 
 
 @dataclass(frozen=True)

@@ -1,21 +1,23 @@
-"""Executing a plan: grasp the rope, track the free gripper's waypoints by IK, sever if pulled.
+"""Executing steps: grasp and release the rope, track the arms' waypoints by IK, sever if pulled.
 
-The root arm clamps node 0 (a fixed constraint: position and direction of the root segment);
-the free arm holds the grasp node by a point constraint. Both constraints are force-limited.
-The rope severs, as in Fig. 7 of the paper, when the grippers are pulled farther apart than
-the rope is long (plus `sever_tolerance_m`) or when the free grasp's force exceeds the
-rope's `tensile_limit_n`: the free grasp lets go and the arm stops.
+A trial is one or more :class:`~sim.records.Step` in one scene: :class:`Run` builds the scene,
+lets the rope settle, then performs the steps one at a time, so that the caller may observe the
+rope between them. A rigid grasp clamps a node (position and direction of its segment, as the
+root arm holds the root); a point grasp holds a node and lets the rope turn. Both are
+force-limited. The rope severs, as in Fig. 7 of the paper, when the two grippers that hold it
+are pulled farther apart than the rope is long (plus `sever_tolerance_m`) or when a point
+grasp's force exceeds the rope's `tensile_limit_n`: that grasp lets go and the arms stop, and
+no later step runs.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pybullet as p
 from tsmrpm_bench.sim.arm import Arm
-from tsmrpm_bench.sim.fixtures import Cylinder
+from tsmrpm_bench.sim.records import Cylinder, Execution, Grasp, Motion, Step, StepRecord
 from tsmrpm_bench.sim.scene import Scene
 
 # Extra ticks allowed at a waypoint for the arm to catch up before it counts as unreachable.
@@ -26,88 +28,85 @@ _SEGMENT_TOLERANCE_M = 1e-3
 _GRASP_REFINEMENTS = 50
 
 
-@dataclass(frozen=True)
-class Execution:
-    """Outcome of :func:`execute`.
-
-    Attributes
-    ----------
-    status : str
-        "ok" (a severed rope is an outcome, not a failure), "unreachable" or "sim_error".
-    error : str
-        Why, when status is not "ok".
-    final_nodes : (N + 1, 3) array
-        The rope at the end.
-    gripper_distances : (steps,) array
-        Distance between the two TCPs at every tick.
-    max_executed_distance_m : float
-        The largest of them.
-    overstretched : bool
-        Whether it exceeded the rope's length (the paper's criterion, as executed).
-    severed : bool
-        Whether the rope severed.
-    severed_frame : int
-        The waypoint being approached when it severed (-1 if it did not).
-    severed_time_s : float
-        Simulated time of severing (nan if it did not).
-    ik_max_error_m : float
-        Largest distance between a gripper's target and its TCP by FK, over all ticks.
-    steps : int
-        Physics steps simulated.
-    frame_nodes : (k, N + 1, 3) array
-        The rope when the free gripper reached each of the first k waypoints (k < T when the
-        run stopped early or the rope severed).
-    frame_tcp_positions : (k, 3) array
-        The free TCP at those moments.
-    frame_tcp_rotations : (k, 3, 3) array
-        Its orientation then.
-    """
-
-    status: str
-    error: str
-    final_nodes: np.ndarray
-    gripper_distances: np.ndarray
-    max_executed_distance_m: float
-    overstretched: bool
-    severed: bool
-    severed_frame: int
-    severed_time_s: float
-    ik_max_error_m: float
-    steps: int
-    frame_nodes: np.ndarray
-    frame_tcp_positions: np.ndarray
-    frame_tcp_rotations: np.ndarray
-
-
-class _Run:
-    """The mutable state of one execution in a freshly built scene."""
+class Run:
+    """One trial's execution in `scene`: :meth:`start` builds it, :meth:`perform` runs a step,
+    :meth:`result` says how it went. The rope may be observed between steps (:meth:`nodes`)."""
 
     def __init__(self, scene: Scene, on_tick: Callable[[], None] | None = None):
         self.scene = scene
         self.on_tick = on_tick
         self.distances: list[float] = []
         self.ik_error = 0.0
-        self.severed_frame = -1
+        self.step_index = -1
+        self.severed_step = self.severed_frame = -1
         self.severed_time = float("nan")
-        self.free_grasp: int | None = None
-        self.root_tcp = np.zeros(3)
-        self.frames: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        self.nodes = np.empty((scene.config.rope.segments + 1, 3))
+        self.holds: dict[str, tuple[int, bool, int]] = {}  # arm -> (constraint, rigid, node)
+        self.records: list[StepRecord] = []
+        self.nodes_now = np.empty((scene.config.rope.segments + 1, 3))
         self.settle_ticks = int(round(scene.config.settle_s / scene.config.time_step_s))
+        self.finished: Execution | None = None
+
+    @classmethod
+    def start(
+        cls,
+        scene: Scene,
+        nodes: np.ndarray,
+        root_pose: tuple[float, float, float],
+        fixtures: tuple[Cylinder, ...] = (),
+        on_tick: Callable[[], None] | None = None,
+    ) -> Run:
+        """Build `scene` with the rope on `nodes` (N + 1, 2), root first, the arms' fixture at
+        `root_pose` (x, y, theta0) and `fixtures`, and let the rope come to rest."""
+        scene.build(nodes, root_pose, fixtures)
+        run = cls(scene, on_tick)
+        for _ in range(run.settle_ticks):  # the rope comes to rest on the table before a grasp
+            scene.step()
+            if on_tick is not None:
+                on_tick()
+        return run
 
     @property
-    def steps(self) -> int:
-        return len(self.distances)
+    def severed(self) -> bool:
+        return self.severed_step >= 0
 
-    def result(self, status: str, error: str = "") -> Execution:
+    def held_nodes(self) -> dict[str, int]:
+        """The node each arm holds now, by arm."""
+        return {arm: node for arm, (_, _, node) in self.holds.items()}
+
+    def nodes(self) -> np.ndarray:
+        """The rope's nodes (N + 1, 3) now."""
+        return self.scene.rope.nodes()
+
+    def perform(self, step: Step) -> Execution | None:
+        """Perform `step`; the run's outcome if it ended in it (a failure or a severed rope),
+        else None, and the next step may follow."""
+        if self.finished is not None:
+            raise RuntimeError("Expected no step after the run ended.")
+        self.step_index += 1
+        self.frames: list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]] = []
+        start = self.scene.rope.nodes()
+        segments = self.scene.config.rope.segments
+        for grasp in step.grasps:
+            if not 0 <= grasp.node <= segments:
+                raise ValueError(f"Expected a grasp's node in [0, {segments}], got {grasp.node}.")
+        motions = [_checked_motion(motion, start) for motion in step.motions]
+        for arm in step.releases:
+            self.release(arm)
+        if message := self.grasp(start, step.grasps):
+            return self.end("unreachable", message)
+        return self.follow(motions)
+
+    def end(self, status: str, error: str = "") -> Execution:
+        self.records.append(self._record())
+        self.finished = self.result(status, error)
+        return self.finished
+
+    def result(self, status: str = "ok", error: str = "") -> Execution:
+        """The outcome so far (the run's own if it has ended)."""
+        if self.finished is not None:
+            return self.finished
         distances = np.asarray(self.distances)
         max_distance = float(distances.max()) if len(distances) else 0.0
-        nodes = np.empty((0, *self.nodes.shape))
-        positions, rotations = np.empty((0, 3)), np.empty((0, 3, 3))
-        if self.frames:
-            nodes, positions, rotations = (
-                np.array(part) for part in zip(*self.frames, strict=True)
-            )
         return Execution(
             status=status,
             error=error,
@@ -115,73 +114,108 @@ class _Run:
             gripper_distances=distances,
             max_executed_distance_m=max_distance,
             overstretched=self.scene.config.rope.is_overstretched(max_distance),
-            severed=self.severed_frame >= 0,
+            severed=self.severed,
+            severed_step=self.severed_step,
             severed_frame=self.severed_frame,
             severed_time_s=self.severed_time,
             ik_max_error_m=self.ik_error,
-            steps=self.steps,
-            frame_nodes=nodes,
-            frame_tcp_positions=positions,
-            frame_tcp_rotations=rotations,
+            steps=len(self.distances),
+            step_records=tuple(self.records),
         )
 
-    def grasp(self, nodes: np.ndarray, grasp_index: int, root_yaw: float, free_yaw: float):
-        """Bring both TCPs onto their nodes and grasp; an error message if one is out of reach."""
-        scene = self.scene
-        grips = [
-            (scene.root_arm, nodes[0], root_yaw),
-            (scene.free_arm, nodes[grasp_index], free_yaw),
-        ]
-        for arm, position, yaw in grips:
-            solution = arm.solve(position, yaw)
-            if solution.error_m > scene.config.ik_tolerance_m:
+    def _record(self) -> StepRecord:
+        rope = self.scene.rope.nodes()
+        if not self.frames:
+            empty = np.empty((0, *rope.shape))
+            return StepRecord(empty, np.empty((0, 0, 3)), np.empty((0, 0, 3, 3)), rope)
+        nodes = np.array([nodes for nodes, _ in self.frames])
+        poses = [pose for _, pose in self.frames]  # per frame: per moving arm
+        positions = np.array([[position for position, _ in frame] for frame in poses])
+        rotations = np.array([[rotation for _, rotation in frame] for frame in poses])
+        return StepRecord(nodes, positions.swapaxes(0, 1), rotations.swapaxes(0, 1), rope)
+
+    def arm(self, name: str) -> Arm:
+        return self.scene.root_arm if name == "root" else self.scene.free_arm
+
+    def release(self, arm: str) -> None:
+        """`arm` lets go of the rope, if it holds it."""
+        if arm in self.holds:
+            p.removeConstraint(self.holds.pop(arm)[0], physicsClientId=self.scene.client)
+
+    def grasp(self, nodes: np.ndarray, grasps: Sequence[Grasp]) -> str | None:
+        """Bring each arm's TCP onto its node and grasp; an error message if one is out of
+        reach. Every arm is placed before any grasp closes."""
+        config = self.scene.config
+        for grasp in grasps:
+            arm, position = self.arm(grasp.arm), nodes[grasp.node]
+            solution = arm.solve(position, grasp.yaw)
+            if solution.error_m > config.ik_tolerance_m:
                 # From HOME the damped least squares can stall a few mm short; refine further.
-                solution = arm.solve(position, yaw, refinements=_GRASP_REFINEMENTS)
+                solution = arm.solve(position, grasp.yaw, refinements=_GRASP_REFINEMENTS)
             arm.set_joints(solution.joints)
             self.ik_error = max(self.ik_error, solution.error_m)
-            if solution.error_m > scene.config.ik_tolerance_m:
+            if solution.error_m > config.ik_tolerance_m:
                 return f"grasp at {np.round(position, 3)} missed by {solution.error_m:.4f} m"
-        self.root_tcp = scene.root_arm.tcp_position()  # the root arm holds still from here
-        _grasp(scene, scene.root_arm, 0, fixed=True)
-        self.free_grasp = _grasp(scene, scene.free_arm, grasp_index, fixed=False)
+        for grasp in grasps:
+            self.release(grasp.arm)
+            constraint = _grasp(self.scene, self.arm(grasp.arm), grasp.node, fixed=grasp.rigid)
+            self.holds[grasp.arm] = (constraint, grasp.rigid, grasp.node)
         return None
 
-    def follow(self, waypoints: np.ndarray, yaws: np.ndarray) -> Execution:
-        """Settle, move the free TCP through the waypoints, settle; the outcome."""
-        scene, config = self.scene, self.scene.config
-        current, current_yaw = scene.free_arm.tcp_position(), yaws[0]
+    def follow(self, motions: list[Motion]) -> Execution | None:
+        """Settle, move the arms through their waypoints frame by frame, settle."""
+        config = self.scene.config
+        arms = [self.arm(motion.arm) for motion in motions]
+        current = [arm.tcp_position() for arm in arms]
+        current_yaw = [float(motion.yaws[0]) for motion in motions]
         step_length = config.max_tcp_speed_m_s * config.time_step_s
         for _ in range(self.settle_ticks):
             if message := self.tick(0):
-                return self.result("sim_error", message)
-        for frame, (target, yaw) in enumerate(zip(waypoints, yaws, strict=True)):
-            if self.severed_frame >= 0:
-                break  # the outcome is decided; the arm stops
-            ticks = max(1, int(np.ceil(np.linalg.norm(target - current) / step_length)))
-            turn = np.angle(np.exp(1j * (yaw - current_yaw)))
+                return self.end("sim_error", message)
+        frames = len(motions[0].waypoints) if motions else 0
+        for frame in range(frames):
+            if self.severed:
+                break  # the outcome is decided; the arms stop
+            targets = [motion.waypoints[frame] for motion in motions]
+            turns = [
+                np.angle(np.exp(1j * (motion.yaws[frame] - yaw)))
+                for motion, yaw in zip(motions, current_yaw, strict=True)
+            ]
+            distance = max(
+                np.linalg.norm(target - here) for target, here in zip(targets, current, strict=True)
+            )
+            ticks = max(1, int(np.ceil(distance / step_length)))
             for k in range(1, ticks + 1 + _CATCH_UP_TICKS):
                 fraction = min(k / ticks, 1.0)
-                error = self.track(
-                    scene.free_arm,
-                    current + fraction * (target - current),
-                    current_yaw + fraction * turn,
-                )
+                errors = [
+                    self.track(arm, here + fraction * (target - here), yaw + fraction * turn)
+                    for arm, here, target, yaw, turn in zip(
+                        arms, current, targets, current_yaw, turns, strict=True
+                    )
+                ]
                 if message := self.tick(frame):
-                    return self.result("sim_error", message)
-                if self.severed_frame >= 0 or (k >= ticks and error <= config.ik_tolerance_m):
+                    return self.end("sim_error", message)
+                if self.severed or (k >= ticks and max(errors) <= config.ik_tolerance_m):
                     break
             else:
-                return self.result(
+                worst = int(np.argmax(errors))
+                return self.end(
                     "unreachable",
-                    f"waypoint {frame} at {np.round(target, 3)} missed by {error:.4f} m",
+                    f"waypoint {frame} at {np.round(targets[worst], 3)} missed by "
+                    f"{errors[worst]:.4f} m",
                 )
-            current, current_yaw = target, current_yaw + turn
-            if self.severed_frame < 0:
-                self.frames.append((self.nodes.copy(), *scene.free_arm.tcp_pose()))
+            current = targets
+            current_yaw = [yaw + turn for yaw, turn in zip(current_yaw, turns, strict=True)]
+            if not self.severed:
+                self.frames.append((self.nodes_now.copy(), [arm.tcp_pose() for arm in arms]))
         for _ in range(self.settle_ticks):
-            if message := self.tick(len(waypoints) - 1):
-                return self.result("sim_error", message)
-        return self.result("ok")
+            if message := self.tick(max(frames - 1, 0)):
+                return self.end("sim_error", message)
+        self.records.append(self._record())
+        if self.severed:
+            self.finished = self.result("ok")
+            return self.finished
+        return None
 
     def tick(self, frame: int) -> str | None:
         """Step the physics once; check health and stretch. Returns an error or None."""
@@ -189,10 +223,12 @@ class _Run:
         scene.step()
         if self.on_tick is not None:
             self.on_tick()
-        distance = float(np.linalg.norm(scene.free_arm.tcp_position() - self.root_tcp))
+        distance = float(
+            np.linalg.norm(scene.free_arm.tcp_position() - scene.root_arm.tcp_position())
+        )
         self.distances.append(distance)
         nodes, speed = scene.rope.nodes_and_speed()
-        self.nodes = nodes
+        self.nodes_now = nodes
         if not np.all(np.isfinite(nodes)):
             return "rope state is not finite"
         lengths = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
@@ -201,16 +237,20 @@ class _Run:
             return f"segment length off by {length_error:.4f} m"
         if speed > config.max_speed_m_s:
             return f"rope speed above {config.max_speed_m_s} m/s"
-        if self.free_grasp is not None:
+        too_far = (
+            len(self.holds) == 2 and distance > config.rope.length_m + config.sever_tolerance_m
+        )
+        for arm, (constraint, rigid, _) in list(self.holds.items()):
+            if rigid:
+                continue
             force = np.linalg.norm(
-                p.getConstraintState(self.free_grasp, physicsClientId=scene.client)[:3]
+                p.getConstraintState(constraint, physicsClientId=scene.client)[:3]
             )
-            too_far = distance > config.rope.length_m + config.sever_tolerance_m
             if too_far or force > config.tensile_limit_n:
-                p.removeConstraint(self.free_grasp, physicsClientId=scene.client)
-                self.free_grasp = None
-                self.severed_frame = frame
-                self.severed_time = self.steps * config.time_step_s
+                self.release(arm)
+                self.severed_step, self.severed_frame = self.step_index, frame
+                self.severed_time = len(self.distances) * config.time_step_s
+                break
         return None
 
     def track(self, arm: Arm, target: np.ndarray, yaw: float) -> float:
@@ -218,6 +258,23 @@ class _Run:
         error = arm.step_towards(target, yaw, arm.max_velocity * self.scene.config.time_step_s)
         self.ik_error = max(self.ik_error, error)
         return error
+
+
+def execute_steps(
+    scene: Scene,
+    nodes: np.ndarray,
+    root_pose: tuple[float, float, float],
+    steps: Sequence[Step],
+    fixtures: tuple[Cylinder, ...] = (),
+    on_tick: Callable[[], None] | None = None,
+) -> Execution:
+    """Run `steps` from a fresh build of `scene` (see :meth:`Run.start`), stopping at the
+    first that fails or severs the rope."""
+    run = Run.start(scene, nodes, root_pose, fixtures, on_tick)
+    for step in steps:
+        if (ended := run.perform(step)) is not None:
+            return ended
+    return run.result()
 
 
 def execute(
@@ -230,7 +287,8 @@ def execute(
     fixtures: tuple[Cylinder, ...] = (),
     on_tick: Callable[[], None] | None = None,
 ) -> Execution:
-    """Run one plan from a fresh build of `scene`.
+    """Run the paper's one step from a fresh build of `scene`: the root arm clamps node 0, the
+    free arm grasps `grasp_index` and follows `waypoints`.
 
     Parameters
     ----------
@@ -244,29 +302,46 @@ def execute(
         The free gripper's positions; planar ones move at the rope's height.
     yaws : (T,) array, optional
         The free gripper's yaw about the vertical at each waypoint (default: that of the
-        rope's segment at the grasp node, held).
+        rope's segment at the grasp node as it lies after settling, held).
     fixtures : tuple of Cylinder, optional
         Static fixtures the task stands in the scene (e.g. the winding task's shaft).
     on_tick : callable, optional
         Called after every physics step (e.g. to render frames of a replay).
     """
     waypoints = _checked_waypoints(waypoints, yaws, grasp_index, scene.config.rope.segments)
-    scene.build(nodes, root_pose, fixtures)
-    run = _Run(scene, on_tick)
-    for _ in range(run.settle_ticks):  # the rope comes to rest on the table before the grasp
-        scene.step()
-        if on_tick is not None:
-            on_tick()
-    start = scene.rope.nodes()
+    run = Run.start(scene, nodes, root_pose, fixtures, on_tick)
+    if yaws is None:
+        start = run.nodes()
+        segment = min(grasp_index, len(start) - 2)
+        heading = start[segment + 1] - start[segment]
+        yaws = np.full(len(waypoints), np.arctan2(heading[1], heading[0]))
+    yaws = np.asarray(yaws, dtype=float)
+    step = Step(
+        grasps=(Grasp("root", 0, root_pose[2], rigid=True), Grasp("free", grasp_index, yaws[0])),
+        motions=(Motion("free", waypoints, yaws),),
+    )
+    return run.perform(step) or run.result()
+
+
+def _checked_motion(motion: Motion, start: np.ndarray) -> Motion:
+    """`motion` with finite (T, 3) waypoints (planar ones at the height of the rope's root)
+    and (T,) yaws; ValueError naming what is wrong."""
+    waypoints = np.asarray(motion.waypoints, dtype=float)
+    if waypoints.ndim != 2 or waypoints.shape[1] not in (2, 3) or len(waypoints) < 1:
+        raise ValueError(
+            f"Expected `waypoints` to have shape (T, 2) or (T, 3), got {waypoints.shape}."
+        )
+    if not np.all(np.isfinite(waypoints)):
+        raise ValueError("Expected `waypoints` to contain only finite values.")
+    yaws = np.asarray(motion.yaws, dtype=float)
+    if yaws.shape != (len(waypoints),) or not np.all(np.isfinite(yaws)):
+        raise ValueError(
+            f"Expected `yaws` to have shape ({len(waypoints)},) and finite values, got "
+            f"{np.shape(motion.yaws)}."
+        )
     if waypoints.shape[1] == 2:
         waypoints = np.column_stack([waypoints, np.full(len(waypoints), start[0, 2])])
-    if yaws is None:
-        segment = min(grasp_index, len(start) - 2)
-        step = start[segment + 1] - start[segment]
-        yaws = np.full(len(waypoints), np.arctan2(step[1], step[0]))
-    if message := run.grasp(start, grasp_index, root_pose[2], yaws[0]):
-        return run.result("unreachable", message)
-    return run.follow(waypoints, np.asarray(yaws, dtype=float))
+    return Motion(motion.arm, waypoints, yaws)
 
 
 def _checked_waypoints(waypoints, yaws, grasp_index: int, segments: int) -> np.ndarray:

@@ -15,15 +15,9 @@ import pybullet as p
 from tsmrpm_bench.assets import table_urdf
 from tsmrpm_bench.sim.arm import Arm
 from tsmrpm_bench.sim.config import SimConfig
-from tsmrpm_bench.sim.fixtures import Cylinder
+from tsmrpm_bench.sim.fixtures import add_fixture
+from tsmrpm_bench.sim.records import Cylinder, root_frame
 from tsmrpm_bench.sim.rope import Rope
-
-
-def root_frame(root_pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
-    """Origin (2,) and rotation (2, 2) of the frame at P0 with x along theta0."""
-    x, y, heading = root_pose
-    c, s = np.cos(heading), np.sin(heading)
-    return np.array([x, y]), np.array([[c, -s], [s, c]])
 
 
 class Scene:
@@ -76,7 +70,7 @@ class Scene:
         if fixtures != self._standing:
             for body in self.fixtures:
                 p.removeBody(body, physicsClientId=client)
-            self.fixtures = [fixture.add(client) for fixture in fixtures]
+            self.fixtures = [add_fixture(client, fixture) for fixture in fixtures]
             self._standing = fixtures
         self.rope.place(nodes)
 

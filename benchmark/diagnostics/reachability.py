@@ -14,7 +14,8 @@ import pandas as pd
 from tsmrpm_bench.grid import TRAINING_STATE, RopeState, StateGrid, straightening_demo
 from tsmrpm_bench.sim.arm import HOME
 from tsmrpm_bench.sim.config import SimConfig
-from tsmrpm_bench.sim.scene import Scene, root_frame
+from tsmrpm_bench.sim.records import root_frame
+from tsmrpm_bench.sim.scene import Scene
 
 from tsmrpm import stretch_check, tps_transfer, tsm_transfer
 

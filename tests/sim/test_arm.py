@@ -3,7 +3,8 @@ import pybullet as p
 import pytest
 from tsmrpm_bench.grid import PAPER_GRID, StateGrid
 from tsmrpm_bench.sim.arm import HOME, _downward_quaternion, downward_orientation
-from tsmrpm_bench.sim.scene import Scene, root_frame
+from tsmrpm_bench.sim.records import root_frame
+from tsmrpm_bench.sim.scene import Scene
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 from tsmrpm_bench.grid import RopeState
-from tsmrpm_bench.sim.fixtures import Cylinder
+from tsmrpm_bench.sim.records import Cylinder
 from tsmrpm_bench.sim.render import save_snapshot, snapshot
 from tsmrpm_bench.sim.scene import Scene
 

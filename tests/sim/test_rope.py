@@ -2,7 +2,8 @@ import numpy as np
 import pybullet as p
 import pytest
 from tsmrpm_bench.grid import RopeState
-from tsmrpm_bench.sim.rope import Rope, RopeConfig
+from tsmrpm_bench.sim.config import RopeConfig
+from tsmrpm_bench.sim.rope import Rope
 from tsmrpm_bench.sim.scene import Scene
 
 

@@ -4,7 +4,7 @@ import pytest
 from tsmrpm_bench.grid import RopeState
 from tsmrpm_bench.sim.arm import HOME
 from tsmrpm_bench.sim.config import SimConfig
-from tsmrpm_bench.sim.fixtures import Cylinder
+from tsmrpm_bench.sim.records import Cylinder
 from tsmrpm_bench.sim.scene import Scene
 
 

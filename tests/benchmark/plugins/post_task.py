@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from tsmrpm_bench.grid import TRAINING_STATE, RopeState
-from tsmrpm_bench.sim.fixtures import Cylinder
+from tsmrpm_bench.sim.records import Cylinder
 from tsmrpm_bench.tasks import Straighten, register_task
 
 

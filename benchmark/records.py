@@ -1,0 +1,599 @@
+"""The records that cross the harness's parts: plain data, NumPy only.
+
+A config yields frozen :class:`Trial` records, each holding exactly the settings it uses; a
+trial observes the rope before each step (:class:`Observation`), asks each method for that
+step's :class:`Plan`, executes it and ends in one typed :class:`Row` per method, whose columns
+are the harness's own and the task's scores (:class:`Column`). :class:`Demonstration` is the
+task's recorded demonstration, step by step; :class:`Status` says how a trial ended.
+
+Nothing here imports PyBullet: the config, the methods, the tasks, the report and `compare`
+read and write these records without the simulator.
+"""
+
+from __future__ import annotations
+
+import json
+import traceback
+import zipfile
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.records import Execution, Grasp, Motion, Step
+
+from tsmrpm import RPMConfig
+
+
+class Status(StrEnum):
+    """How a trial ended; the row's `status`. A severed rope is an outcome: `ok`."""
+
+    OK = "ok"
+    UNREACHABLE = "unreachable"  # a grasp or waypoint the arm cannot reach
+    UNPLANNABLE = "unplannable"  # a plan the robot must not be sent (it grasps a held node)
+    SIM_ERROR = "sim_error"  # the physics went wrong (non-finite, too fast, torn segments)
+    ERROR = "error"  # planning, execution or a score raised
+    WORKER_DIED = "worker_died"  # the worker process died running it; a resumed run retries
+
+    @property
+    def retried(self) -> bool:
+        """Whether a resumed run runs a trial of this status again."""
+        return self is Status.WORKER_DIED
+
+
+def error_message(error: BaseException) -> str:
+    """One line: the exception and where it was raised."""
+    frame = traceback.extract_tb(error.__traceback__)[-1] if error.__traceback__ else None
+    where = f" ({frame.filename.rsplit('/', 1)[-1]}:{frame.lineno})" if frame else ""
+    return f"{type(error).__name__}: {error}{where}".replace("\n", " ")
+
+
+@dataclass(frozen=True)
+class Column:
+    """A column of trials.csv: its name (SI units in it), type and meaning, and how the report
+    summarises it.
+
+    Attributes
+    ----------
+    name : str
+    kind : {"float", "int", "bool", "str"}
+    doc : str
+        What it holds (the run folder's README lists it).
+    summary : {"", "rate", "spread"}
+        "rate": a boolean counted over all of a method's trials, with its 95% interval;
+        "spread": a number's mean, sd, median and quartiles over the trials that ran ok;
+        "": not in the report's table.
+    label : str
+        The table's header for it (default: the name).
+    scale : float
+        The table shows value * scale ...
+    unit : str
+        ... in this unit.
+    digits : int
+        Decimals shown.
+    """
+
+    name: str
+    kind: str
+    doc: str
+    summary: str = ""
+    label: str = ""
+    scale: float = 1.0
+    unit: str = ""
+    digits: int = 3
+
+    def __post_init__(self):
+        if self.kind not in ("float", "int", "bool", "str"):
+            raise ValueError(
+                f"Expected a column's `kind` float, int, bool or str, got {self.kind!r}."
+            )
+        if self.summary not in ("", "rate", "spread"):
+            raise ValueError(f"Expected `summary` '', 'rate' or 'spread', got {self.summary!r}.")
+
+    @property
+    def heading(self) -> str:
+        return self.label or self.name
+
+
+# -- observing and planning ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the robot knows of the rope when it plans a step.
+
+    Attributes
+    ----------
+    points : (N', D) array
+        The observed point cloud, root first. The root is always seen, where the root gripper
+        holds it (the robot knows its own gripper's position exactly).
+    rope_length_m : float
+        The physical rope's length, which a robot knows without seeing it.
+    root_pose : (x, y, yaw)
+        Where the root gripper holds the root, and its heading.
+    """
+
+    points: np.ndarray
+    rope_length_m: float
+    root_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Observed:
+    """An observation and what it hides: the truth the scores compare with.
+
+    Attributes
+    ----------
+    observation : Observation
+        What the methods plan from.
+    node_indices : (N',) array
+        The rope node each observed point belongs to.
+    nodes : (N + 1, D) array
+        Where the rope's nodes really are.
+    """
+
+    observation: Observation
+    node_indices: np.ndarray
+    nodes: np.ndarray
+
+
+@dataclass(frozen=True)
+class NodeObservation:
+    """The default observation model: the rope's nodes, each with Gaussian noise, some dropped.
+
+    Attributes
+    ----------
+    noise_std_m : float
+        Standard deviation of the noise on every observed node but the root.
+    drop_fraction : float
+        Chance of each node but the root to be missing.
+    """
+
+    noise_std_m: float = 0.0
+    drop_fraction: float = 0.0
+    # Its settings are columns of every row (a study compares them).
+    columns: ClassVar[tuple[Column, ...]] = (
+        Column(
+            "noise_std_m", "float", "standard deviation of the observation's Gaussian noise (m)"
+        ),
+        Column(
+            "drop_fraction",
+            "float",
+            "share of the rope's nodes the observation drops (the root is always seen)",
+        ),
+    )
+
+    def __post_init__(self):
+        if not 0.0 <= self.noise_std_m <= 0.1:
+            raise ValueError(f"Expected `noise_std_m` in [0, 0.1] m, got {self.noise_std_m}.")
+        if not 0.0 <= self.drop_fraction < 1.0:
+            raise ValueError(f"Expected `drop_fraction` in [0, 1), got {self.drop_fraction}.")
+
+    def observe(
+        self,
+        nodes: np.ndarray,
+        rng: np.random.Generator,
+        rope_length_m: float,
+        root_pose: tuple[float, float, float],
+    ) -> Observed:
+        """Observe the rope lying at `nodes` (N + 1, D); the root is seen exactly."""
+        noisy = nodes + rng.normal(0.0, self.noise_std_m, nodes.shape)
+        kept = np.flatnonzero(
+            (rng.random(len(nodes)) >= self.drop_fraction) | (np.arange(len(nodes)) == 0)
+        )
+        noisy[0] = nodes[0]  # where the root gripper holds the rope: known exactly
+        observation = Observation(noisy[kept], rope_length_m, root_pose)
+        return Observed(observation=observation, node_indices=kept, nodes=nodes)
+
+
+@dataclass(frozen=True)
+class PlannedGrasp:
+    """A grasp as a method plans it.
+
+    Attributes
+    ----------
+    arm : {"root", "free"}
+    index : int
+        What the arm grasps: an index into ``observation.points`` (`on` "points"), or a node
+        of the rope, 0 its root (`on` "rope"), for a method that plans on the rope's nodes
+        rather than on the points it saw.
+    yaw : float
+        The gripper's yaw when it closes.
+    rigid : bool
+        A clamp rather than a point hold (see :class:`sim.records.Grasp`).
+    on : {"points", "rope"}
+    """
+
+    arm: str
+    index: int
+    yaw: float
+    rigid: bool = False
+    on: str = "points"
+
+    def __post_init__(self):
+        if self.on not in ("points", "rope"):
+            raise ValueError(f"Expected `on` 'points' or 'rope', got {self.on!r}.")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a method tells the robot for one step: the arms that let go, the grasps to make
+    and the paths of the moving arms (:class:`sim.records.Motion`, waypoints (T, 3))."""
+
+    grasps: tuple[PlannedGrasp, ...]
+    motions: tuple[Motion, ...]
+    releases: tuple[str, ...] = ()
+
+    def grasp_of(self, arm: str) -> PlannedGrasp | None:
+        """The grasp `arm` makes in this step, if any."""
+        return next((grasp for grasp in self.grasps if grasp.arm == arm), None)
+
+
+# -- the demonstration -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DemoStep:
+    """One step of a recorded demonstration, in the world frame of the training scene.
+
+    Attributes
+    ----------
+    step : Step
+        What the teacher did: its grasps, releases and motions.
+    grasp_index : int
+        The node the step's first moving arm holds while it moves.
+    nodes : (K, N + 1, 3) array
+        The rope at each of the step's frames (when the arms reached each waypoint).
+    tcp_positions : (A, K, 3) array
+    tcp_rotations : (A, K, 3, 3) array
+        The pose of each of the step's A moving arms at each frame (the order of its motions).
+    final_nodes : (N + 1, 3) array
+        The rope at rest after the step.
+    """
+
+    step: Step
+    grasp_index: int
+    nodes: np.ndarray
+    tcp_positions: np.ndarray
+    tcp_rotations: np.ndarray
+    final_nodes: np.ndarray
+
+    @property
+    def moving_arm(self) -> str:
+        return self.step.motions[0].arm
+
+
+class DemonstrationError(ValueError):
+    """A saved demonstration that cannot be read."""
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """A task's recorded demonstration: its steps, and the rope's final shape (the shape
+    trials are compared with). The first step's record is also read as the paper's one-step
+    demonstration (`nodes`, `tcp_positions`, `tcp_rotations`, `grasp_index`)."""
+
+    task: str
+    steps: tuple[DemoStep, ...]
+
+    @property
+    def final_nodes(self) -> np.ndarray:
+        return self.steps[-1].final_nodes
+
+    @property
+    def grasp_index(self) -> int:
+        return self.steps[0].grasp_index
+
+    @property
+    def nodes(self) -> np.ndarray:
+        return self.steps[0].nodes
+
+    @property
+    def tcp_positions(self) -> np.ndarray:
+        return self.steps[0].tcp_positions[0]
+
+    @property
+    def tcp_rotations(self) -> np.ndarray:
+        return self.steps[0].tcp_rotations[0]
+
+    def save(self, path: Path, settings: dict) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays: dict[str, np.ndarray] = {}
+        layout = []
+        for k, demo_step in enumerate(self.steps):
+            step = demo_step.step
+            layout.append(
+                {
+                    "releases": list(step.releases),
+                    "grasps": [asdict(grasp) for grasp in step.grasps],
+                    "motions": [motion.arm for motion in step.motions],
+                    "grasp_index": demo_step.grasp_index,
+                }
+            )
+            for name in ("nodes", "tcp_positions", "tcp_rotations", "final_nodes"):
+                arrays[f"step{k}_{name}"] = getattr(demo_step, name)
+            for motion in step.motions:
+                arrays[f"step{k}_{motion.arm}_waypoints"] = motion.waypoints
+                arrays[f"step{k}_{motion.arm}_yaws"] = motion.yaws
+        temporary = path.with_suffix(".tmp.npz")
+        np.savez(
+            temporary,
+            task=self.task,
+            steps=json.dumps(layout),
+            settings=json.dumps(settings, sort_keys=True),
+            **arrays,
+        )
+        temporary.replace(path)
+
+    @classmethod
+    def load(cls, path: Path) -> tuple[Demonstration, dict]:
+        """The demonstration saved at `path` and its settings; DemonstrationError naming the
+        file where it is not one. Files of the one-step format read as one step."""
+        try:
+            with np.load(path) as data:
+                if "steps" not in data:
+                    return _one_step_demonstration(data), json.loads(str(data["settings"]))
+                steps = []
+                for k, layout in enumerate(json.loads(str(data["steps"]))):
+                    motions = tuple(
+                        Motion(arm, data[f"step{k}_{arm}_waypoints"], data[f"step{k}_{arm}_yaws"])
+                        for arm in layout["motions"]
+                    )
+                    step = Step(
+                        releases=tuple(layout["releases"]),
+                        grasps=tuple(Grasp(**grasp) for grasp in layout["grasps"]),
+                        motions=motions,
+                    )
+                    steps.append(
+                        DemoStep(
+                            step,
+                            int(layout["grasp_index"]),
+                            *(data[f"step{k}_{name}"] for name in _STEP_ARRAYS),
+                        )
+                    )
+                demo = cls(task=str(data["task"]), steps=tuple(steps))
+                return demo, json.loads(str(data["settings"]))
+        except (OSError, EOFError, KeyError, TypeError, ValueError, zipfile.BadZipFile) as error:
+            raise DemonstrationError(
+                f"{path} is not a readable demonstration ({type(error).__name__}: {error}); "
+                "delete it, and a run records the demonstration again"
+            ) from None
+
+
+_STEP_ARRAYS = ("nodes", "tcp_positions", "tcp_rotations", "final_nodes")
+
+
+def _one_step_demonstration(data) -> Demonstration:
+    """A demonstration saved before tasks had steps: the root clamped, one grasp, one path."""
+    rotations = data["tcp_rotations"]
+    yaws = np.unwrap(np.arctan2(rotations[:, 1, 0], rotations[:, 0, 0]))
+    grasp_index = int(data["grasp_index"])
+    step = Step(
+        grasps=(Grasp("root", 0, 0.0, rigid=True), Grasp("free", grasp_index, float(yaws[0]))),
+        motions=(Motion("free", data["tcp_positions"], yaws),),
+    )
+    record = DemoStep(
+        step,
+        grasp_index,
+        data["nodes"],
+        data["tcp_positions"][None],
+        rotations[None],
+        data["final_nodes"],
+    )
+    return Demonstration(task=str(data["task"]), steps=(record,))
+
+
+# -- trials and rows -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One trial of a config: a test state under one combination of the swept settings, with
+    every setting it uses (and nothing else). Frozen and picklable: the sweep sends it to its
+    workers.
+
+    Attributes
+    ----------
+    trial_id : int
+        Its id in the config: ``setting * len(states) + state_index``.
+    task : str
+    state : object
+        The task's test state (for the paper's tasks a :class:`grid.RopeState`).
+    state_index : int
+        Its index among the task's states; with `seed` it seeds the observation's noise.
+    observation : object
+        The observation model with its settings (:class:`NodeObservation` by default).
+    methods : tuple
+        The method objects, each with its own parameters (and the RPM methods with the run's
+        registration settings).
+    setting : str
+        The swept settings' values ("noise_std_m=0.002; lam0=0.5"), empty without a sweep.
+    seed : int
+    measure : RPMConfig
+        The registration settings the scores measure shapes with: the config's (a sweep's
+        first values), so that a score is one measure across a sweep.
+    simulation : SimConfig
+    config_id : str
+        The fingerprint of the config (:meth:`BenchConfig.fingerprint`).
+    """
+
+    trial_id: int
+    task: str
+    state: Any
+    state_index: int
+    observation: Any
+    methods: tuple[Any, ...]
+    setting: str = ""
+    seed: int = 0
+    measure: RPMConfig = field(default_factory=RPMConfig)
+    simulation: SimConfig = field(default_factory=SimConfig)
+    config_id: str = ""
+
+    def method(self, name: str) -> Any:
+        """The trial's method called `name`; KeyError naming the trial's where none is."""
+        for method in self.methods:
+            if method.name == name:
+                return method
+        known = ", ".join(method.name for method in self.methods)
+        raise KeyError(f"Trial {self.trial_id} has no method {name!r}; it has {known}.")
+
+
+# The columns of every row, around the task's state columns and scores (see `row_columns`).
+IDENTITY_COLUMNS = (
+    Column("trial_id", "int", "the trial's id: setting * states + the state's index"),
+    Column("task", "str", "the task's name"),
+    Column("method", "str", "the method's name (`parameters.csv` gives its settings)"),
+)
+SETTING_COLUMN = Column(
+    "setting",
+    "str",
+    "the values of the config's swept settings for this trial, e.g. "
+    "`noise_std_m=0.002; lam0=0.5`; empty without a sweep",
+)
+REGISTRATION_COLUMN = Column(
+    "registration_s",
+    "float",
+    "the method's planning of every step: its registration (shared with the methods "
+    "declaring the same one) plus its own transfer (s)",
+    summary="spread",
+    label="registration time",
+    scale=1e3,
+    unit="ms",
+    digits=1,
+)
+EXECUTION_COLUMNS = (
+    Column("ik_max_error_m", "float", "largest IK tracking error (m)"),
+    Column("sim_steps", "int", "simulation steps"),
+)
+STATUS_COLUMNS = (
+    Column(
+        "status",
+        "str",
+        "ok, unreachable, unplannable, sim_error, error, or worker_died (the worker process "
+        "died running the state; a resumed run tries it again)",
+    ),
+    Column("error", "str", "the error's message where status is not ok"),
+    Column("wall_s", "float", "wall time of the trial (s)"),
+    Column(
+        "config_id",
+        "str",
+        "fingerprint of the config that ran the trial (all of it but the subset of trials); "
+        "a resumed run refuses rows of another",
+    ),
+)
+TIMING_COLUMNS = ("registration_s", "wall_s")
+
+
+def row_columns(
+    state_columns: Sequence[Column], observation_columns: Sequence[Column], scores: Sequence[Column]
+) -> tuple[Column, ...]:
+    """The columns of a task's rows, in order: the trial, its state, its observation's
+    settings, the swept settings, the registration time, the task's scores, the execution's
+    and the status."""
+    columns = (
+        *IDENTITY_COLUMNS,
+        *state_columns,
+        *observation_columns,
+        SETTING_COLUMN,
+        REGISTRATION_COLUMN,
+        *scores,
+        *EXECUTION_COLUMNS,
+        *STATUS_COLUMNS,
+    )
+    names = [column.name for column in columns]
+    twice = sorted({name for name in names if names.count(name) > 1})
+    if twice:
+        raise ValueError(f"Expected the row's columns to be named once each, got {twice} twice.")
+    return columns
+
+
+class Row(Mapping[str, Any]):
+    """One row of trials.csv: a trial planned by one method; its cells by column, in order.
+    A cell is None where nothing was measured (an empty CSV cell). Cells read as attributes
+    too (``row.status``)."""
+
+    __slots__ = ("_cells",)
+
+    def __init__(self, columns: Sequence[Column], **cells: Any):
+        names = [column.name for column in columns]
+        unknown = sorted(set(cells) - set(names))
+        if unknown:
+            raise ValueError(f"Expected cells of the row's columns, got {', '.join(unknown)}.")
+        cells.setdefault("status", Status.OK)
+        cells.setdefault("error", "")
+        object.__setattr__(self, "_cells", {name: cells.get(name) for name in names})
+
+    def __getitem__(self, name: str) -> Any:
+        return self._cells[name]
+
+    def __iter__(self):
+        return iter(self._cells)
+
+    def __len__(self) -> int:
+        return len(self._cells)
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self._cells[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("A Row is read-only; use `replace`.")
+
+    def __getstate__(self) -> dict:
+        return self._cells
+
+    def __setstate__(self, cells: dict) -> None:
+        object.__setattr__(self, "_cells", cells)
+
+    def __repr__(self) -> str:
+        return f"Row({self._cells!r})"
+
+    def replace(self, **cells: Any) -> Row:
+        """This row with `cells` changed."""
+        unknown = sorted(set(cells) - set(self._cells))
+        if unknown:
+            raise ValueError(f"Expected cells of the row's columns, got {', '.join(unknown)}.")
+        row = Row.__new__(Row)
+        object.__setattr__(row, "_cells", {**self._cells, **cells})
+        return row
+
+    def as_dict(self) -> dict[str, Any]:
+        """The row as the CSV writes it."""
+        return {key: "" if value is None else value for key, value in self._cells.items()}
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """What a task scores a trial by.
+
+    Attributes
+    ----------
+    trial : Trial
+    demonstration : Demonstration
+    observed : tuple of Observed
+        The observation before each step that was planned.
+    plans : tuple of Step
+        Each planned step as sent to the robot (grasps on rope nodes).
+    execution : Execution or None
+        The simulation's record; None where no step was executed (an unplannable first step).
+    """
+
+    trial: Trial
+    demonstration: Demonstration
+    observed: tuple[Observed, ...]
+    plans: tuple[Step, ...]
+    execution: Execution | None
+
+
+@dataclass(frozen=True)
+class Scores:
+    """A task's scores of one trial: the values of its score columns, and why they are not
+    all measured where a measurement failed (the row's status is then `error`)."""
+
+    values: Mapping[str, Any]
+    error: str = ""
