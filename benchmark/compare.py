@@ -29,8 +29,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from scipy import stats
-from tsmrpm_bench.run_folder import FolderError, RowsError, read_json, read_rows
 from tsmrpm_bench.records import TIMING_COLUMNS
+from tsmrpm_bench.run_folder import FolderError, RowsError, read_json, read_rows
 
 FIGURES = (
     ("registration_s", "registration (ms)", 1e3),

@@ -16,12 +16,14 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from tsmrpm_bench.config import BenchConfig  # noqa: E402
 from tsmrpm_bench.demonstration import Demonstration  # noqa: E402
-from tsmrpm_bench.report import method_label, wilson_interval  # noqa: E402
+from tsmrpm_bench.grid import ROPE_STATE_COLUMNS  # noqa: E402
+from tsmrpm_bench.methods import method_label  # noqa: E402
 from tsmrpm_bench.sim.records import Cylinder  # noqa: E402
 from tsmrpm_bench.sim.render import root_view_target, snapshot  # noqa: E402
 from tsmrpm_bench.sim.scene import Scene  # noqa: E402
+from tsmrpm_bench.statistics import wilson_interval  # noqa: E402
 from tsmrpm_bench.tasks import TASKS  # noqa: E402
-from tsmrpm_bench.trial import STATE_COLUMNS, replay  # noqa: E402
+from tsmrpm_bench.trial import replay  # noqa: E402
 
 STATE_LABELS = {
     "p0_x_m": r"$P_0^x$ (m)",
@@ -32,6 +34,7 @@ STATE_LABELS = {
 }
 # Parameters that move the whole scene with the root: the arms' fixture moves too.
 ROOT_POSE_COLUMNS = ("p0_x_m", "p0_y_m", "theta0_deg")
+STATE_COLUMNS = tuple(column.name for column in ROPE_STATE_COLUMNS)
 
 
 def row_figures(trials: pd.DataFrame, rope_length_m: float, figures: Path) -> list:
@@ -256,18 +259,18 @@ def trial_figures(
 ) -> list:
     """Replay the trial with each method; its frames, tangent graphs and final renders."""
     replays, images = {}, {}
-    state = config.trial(trial_id)[1]
-    target = root_view_target(state.root_pose, config.simulation.rope.length_m)
+    trial = config.trial(trial_id)
+    target = root_view_target(trial.state.root_pose, config.simulation.rope.length_m)
     with Scene(config.simulation) as scene:
         for method in methods:
-            replays[method] = replay(trial_id, method, config, demo, scene)
+            replays[method] = replay(trial, method, demo, scene)
             images[method] = snapshot(
                 scene.client, target, view="top", width=480, height=480, distance=0.9
             )
     task = TASKS.get(config.task)
     rope = config.simulation.rope
     training = task.training_state.nodes(rope.length_m, rope.segments)
-    test = next(iter(replays.values())).observed.nodes
+    test = next(iter(replays.values())).observed[0].nodes
     fixtures = (task.fixtures(training, config.simulation), task.fixtures(test, config.simulation))
     return [
         trial_frames(trial_id, demo, replays, figures / "trial.png", fixtures),
@@ -296,10 +299,11 @@ def trial_frames(
     axes[0].set_title("Training (demonstration)")
     for ax, (method, run) in zip(axes[1:], replays.items(), strict=True):
         execution, row = run.execution, run.row
-        _draw_frames(ax, execution.frame_nodes, run.plan.waypoints, execution.final_nodes)
-        ax.plot(*run.observed.observation.points.T, "k:", lw=1, label="observed rope")
+        waypoints = run.plan.motions[0].waypoints
+        _draw_frames(ax, execution.frame_nodes, waypoints, execution.final_nodes)
+        ax.plot(*run.observed[0].observation.points.T, "k:", lw=1, label="observed rope")
         if row.severed:
-            where = run.plan.waypoints[min(row.severed_frame, len(run.plan.waypoints) - 1), :2]
+            where = waypoints[min(row.severed_frame, len(waypoints) - 1), :2]
             ax.plot(*where, "kX", ms=12, label=f"severed (towards waypoint {row.severed_frame})")
         ax.set_title(
             f"{method_label(method)}: largest gripper distance "
@@ -343,7 +347,7 @@ def tangent_graphs(trial_id: int, demo: Demonstration, replays: dict, path: Path
     heading = float(first.row.theta0_deg)
     curves = {
         "training": (demo.nodes[0, :, :2], 0.0),
-        f"test (state {trial_id})": (first.observed.observation.points, heading),
+        f"test (state {trial_id})": (first.observed[0].observation.points, heading),
     }
     for label, (curve, offset) in curves.items():
         arc, angle = _tangent_graph(curve)

@@ -14,11 +14,8 @@ resumes it; `partial=True` reports the rows it has so far (`rows.csv`), marked p
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import shlex
 import shutil
-import subprocess
 import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
@@ -26,13 +23,23 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from tsmrpm_bench.config import BenchConfig
-from tsmrpm_bench.demonstration import Demonstration, DemonstrationError
-from tsmrpm_bench.folder import FolderError, read_json
-from tsmrpm_bench.methods import METHODS
+from tsmrpm_bench.methods import METHODS, method_label
 from tsmrpm_bench.plugins import PluginError, load_plugins
-from tsmrpm_bench.rows import RowsError, trials_frame
+from tsmrpm_bench.records import Column, Demonstration, DemonstrationError
+from tsmrpm_bench.run_folder import (
+    DEMOS,
+    ROWS,
+    RUN,
+    TRIALS,
+    FolderError,
+    RowsError,
+    git_commit,
+    read_json,
+    trials_frame,
+)
 from tsmrpm_bench.sim.config import RopeConfig
-from tsmrpm_bench.trial import COLUMNS
+from tsmrpm_bench.statistics import wilson_interval
+from tsmrpm_bench.tasks import PAPER_SCORES, TASKS, Task, columns_of
 
 from tsmrpm import RPMConfig
 
@@ -51,18 +58,6 @@ PAPER_TABLE = {
     },
 }
 PAPER_TRIALS = 7350
-# How the paper writes the methods' names; other methods keep their own.
-METHOD_LABELS = {
-    "tps-rpm": "TPS-RPM",
-    "tsm-rpm": "TSM-RPM",
-    "tsm-rpm-paper": "TSM-RPM (observed length)",
-    "tps-rpm-anchored": "TPS-RPM (root anchored)",
-    "tsm-rpm-anchored": "TSM-RPM (root anchored)",
-    "tsm-rpm-tangent": "TSM-RPM (Eq. 10)",
-    "cpd": "CPD",
-    "tsm-cpd": "TSM-CPD",
-}
-Z95 = 1.959963984540054
 TABLE_NOTE = (
     "Rates are the share of a method's trials with a 95% Wilson interval in brackets and the "
     "count in parentheses; mean ± sd is the mean and one standard deviation over the trials "
@@ -73,39 +68,28 @@ TABLE_NOTE = (
     "share one registration per state, so their registration times differ only by their "
     "transfer."
 )
+GENERIC_NOTE = (
+    "Rates are the share of a method's trials with a 95% Wilson interval in brackets and the "
+    "count in parentheses; mean ± sd and median [IQR] are over the trials that ran ok "
+    "(registration time over all). The task's columns are described in the run folder's "
+    "README.md."
+)
 
 
 class ReportError(ValueError):
     """A run folder that cannot be reported on."""
 
 
-# What a report reads of every row (the rows of every format hold them; the paper's
-# distortion, the config's fingerprint and the settings' columns came later: optional).
-OPTIONAL_COLUMNS = ("paper_distortion_m2", "config_id", "noise_std_m", "drop_fraction", "setting")
-REPORTED_COLUMNS = tuple(c for c in COLUMNS if c not in OPTIONAL_COLUMNS)
-
-
-def method_label(method: str) -> str:
-    """A method's name as the paper writes it (its own name if the paper has none)."""
-    return METHOD_LABELS.get(method, method)
-
-
-def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson's score interval of a proportion (95% by default); (nan, nan) for n = 0."""
-    if n == 0:
-        return float("nan"), float("nan")
-    rate = successes / n
-    centre = (rate + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * np.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    low = 0.0 if successes == 0 else max(0.0, centre - half)  # exactly 0 and 1 at the ends
-    high = 1.0 if successes == n else min(1.0, centre + half)
-    return float(low), float(high)
+# What a report reads of every row: these and the task's summarised scores (the rows of every
+# format hold them but the paper's distortion, which came later: optional).
+REPORTED_COLUMNS = ("trial_id", "task", "method", "registration_s", "status")
+OPTIONAL_COLUMNS = ("paper_distortion_m2",)
 
 
 def load_trials(out: Path, partial: bool = False) -> pd.DataFrame:
     """The run's rows in the current format; with `partial`, those of rows.csv so far."""
     out = Path(out)
-    path = out / ("rows.csv" if partial else "trials.csv")
+    path = out / (ROWS if partial else TRIALS)
     if not path.exists():
         raise ReportError(
             f"{path} does not exist: run `tsmrpm-bench run --out {out}` first (or point "
@@ -117,15 +101,16 @@ def load_trials(out: Path, partial: bool = False) -> pd.DataFrame:
         raise ReportError(str(error)) from None
     if trials.empty:
         raise ReportError(f"{path} holds no trials.")
-    missing = [c for c in REPORTED_COLUMNS if c not in trials]
-    if missing:
-        raise ReportError(f"{path} lacks the columns {', '.join(missing)}: not a run's trials")
-    tasks = sorted(set(trials["task"]))
+    tasks = sorted(set(trials["task"])) if "task" in trials else []
     if len(tasks) > 1:
         raise ReportError(
             f"{path} holds rows of the tasks {', '.join(tasks)}; a report is of one run, of "
             "one task: report each run from its own folder"
         )
+    summarised = [c.name for c in _summarised(_task(tasks[0])) if c.name not in OPTIONAL_COLUMNS]
+    missing = [c for c in (*REPORTED_COLUMNS, *summarised) if c not in trials]
+    if missing:
+        raise ReportError(f"{path} lacks the columns {', '.join(missing)}: not a run's trials")
     trials = trials.drop_duplicates(["trial_id", "method"], keep="last")
     return trials.sort_values(["trial_id", "method"], kind="stable").reset_index(drop=True)
 
@@ -162,12 +147,33 @@ def _spread(prefix: str, values: pd.Series, scale: float) -> dict:
     }
 
 
+def _task(name: str) -> Task:
+    """The registered task `name`; ReportError where no built-in or loaded plug-in is it."""
+    try:
+        return TASKS.get(name)
+    except PluginError as error:
+        raise ReportError(
+            f"The rows are of the task {name!r}, which is not registered: {error}"
+        ) from None
+
+
+def _summarised(task: Task) -> tuple[Column, ...]:
+    """The task's score columns its table summarises."""
+    return tuple(column for column in task.scores if column.summary)
+
+
 def table1(
-    trials: pd.DataFrame, with_paper: bool = True, grid_states: int = PAPER_TRIALS
+    trials: pd.DataFrame,
+    task: Task | None = None,
+    with_paper: bool = True,
+    grid_states: int = PAPER_TRIALS,
 ) -> pd.DataFrame:
-    """Per method: n, registration time (ms) and both distortions (m^2) as mean, sd, median
-    and quartiles, overstretched, severed and ok as counts and rates with 95% Wilson
-    intervals, trials per status; then the paper's rows if `with_paper`."""
+    """Per method (and swept setting): n, registration time (ms), and each score the task
+    summarises: a "spread" score's mean, sd, median and quartiles over the trials that ran
+    ok, a "rate" score's count and rate over all trials with a 95% Wilson interval; the ok
+    rate and the trials per status; then the paper's rows if `with_paper`. `task` defaults to
+    `straighten`."""
+    task = task or TASKS.get("straighten")
     statuses = sorted(set(trials["status"]) | {"ok"})
     rows = []
     for (method, setting), group in _groups(trials):
@@ -181,12 +187,14 @@ def table1(
             "n": len(group),
             "states_of_grid": f"{states} of {grid_states}",
             **_spread("registration_ms", group["registration_s"], 1e3),
-            **_spread("distortion_m2", ok["distortion_m2"], 1.0),
         }
-        if "paper_distortion_m2" in ok:
-            row.update(_spread("paper_distortion_m2", ok["paper_distortion_m2"], 1.0))
-        row.update(_rate_cells("overstretched", group["overstretched"]))
-        row.update(_rate_cells("severed", group["severed"]))
+        for column in _summarised(task):
+            if column.name not in group:
+                continue
+            if column.summary == "spread":
+                row.update(_spread(column.name, ok[column.name], 1.0))
+            else:
+                row.update(_rate_cells(column.name, group[column.name]))
         row.update(_rate_cells("ok", group["status"] == "ok"))
         row.update({f"status_{s}": int((group["status"] == s).sum()) for s in statuses})
         rows.append(row)
@@ -210,7 +218,8 @@ def table1(
             }
         )
     table = pd.DataFrame(rows)
-    counts = ["n", "overstretched", "severed", "ok", *[c for c in table if c.startswith("status_")]]
+    rates = [c.name for c in _summarised(task) if c.summary == "rate"]
+    counts = ["n", *rates, "ok", *[c for c in table if c.startswith("status_")]]
     for column in counts:
         if column in table:
             table[column] = table[column].astype("Int64")
@@ -250,22 +259,21 @@ def _median_iqr(row: pd.Series, prefix: str, scale: float, digits: int) -> str:
     return f"{scale * median:.{digits}f} [{q1:.{digits}f}, {q3:.{digits}f}]"
 
 
-def table1_markdown(table: pd.DataFrame, provenance: dict | None = None) -> str:
-    """Table I as Markdown, its note under it, and the run's provenance if given."""
+def table1_markdown(
+    table: pd.DataFrame, task: Task | None = None, provenance: dict | None = None
+) -> str:
+    """The table as Markdown, its note under it, and the run's provenance if given."""
+    task = task or TASKS.get("straighten")
+    scores = [c for c in _summarised(task) if f"{c.name}_mean" in table or c.name in table]
     status_columns = [c for c in table if c.startswith("status_") and c != "status_ok"]
-    header = [
-        "method",
-        "source",
-        "states",
-        "registration time (ms), mean ± sd",
-        "median [IQR]",
-        "distortion (1e-5 m²), mean ± sd",
-        "median [IQR]",
-        "paper's measure (1e-5 m²), mean ± sd",
-        "overstretched",
-        "severed",
-        "ok",
-    ] + [c.removeprefix("status_") for c in status_columns]
+    header = ["method", "source", "states", "registration time (ms), mean ± sd", "median [IQR]"]
+    for column in scores:
+        unit = f" ({column.unit})" if column.unit else ""
+        if column.summary == "spread":
+            header += [f"{column.heading}{unit}, mean ± sd", "median [IQR]"]
+        else:
+            header.append(column.heading)
+    header += ["ok", *(c.removeprefix("status_") for c in status_columns)]
     swept = "setting" in table and (table["setting"].fillna("") != "").any()
     if swept:
         header.insert(1, "setting")
@@ -280,23 +288,26 @@ def table1_markdown(table: pd.DataFrame, provenance: dict | None = None) -> str:
             row["states_of_grid"],
             _mean_sd(row, "registration_ms", 1.0, 1, trials),
             _median_iqr(row, "registration_ms", 1.0, 1),
-            _mean_sd(row, "distortion_m2", 1e5, 3, ok),
-            _median_iqr(row, "distortion_m2", 1e5, 3),
-            _mean_sd(row, "paper_distortion_m2", 1e5, 3, ok),
-            rate_text(row, "overstretched"),
-            rate_text(row, "severed"),
-            rate_text(row, "ok"),
-            *(_integer(row[c]) for c in status_columns),
         ]
+        for column in scores:
+            if column.summary == "spread":
+                cells += [
+                    _mean_sd(row, column.name, column.scale, column.digits, ok),
+                    _median_iqr(row, column.name, column.scale, column.digits),
+                ]
+            else:
+                cells.append(rate_text(row, column.name))
+        cells += [rate_text(row, "ok"), *(_integer(row[c]) for c in status_columns)]
         if swept:
             cells.insert(1, "" if pd.isna(row.get("setting")) else row["setting"])
         lines.append("| " + " | ".join(cells) + " |")
-    notes = [TABLE_NOTE]
+    notes = [TABLE_NOTE if task.scores == PAPER_SCORES else GENERIC_NOTE]
     ours = table[table["source"] == "this run"]
-    if len(ours) and not ours["states_of_grid"].str.startswith(f"{PAPER_TRIALS} of").all():
+    subset = not ours["states_of_grid"].str.startswith(f"{PAPER_TRIALS} of").all()
+    if len(ours) and (table["source"] == "paper").any() and subset:
         notes.append(
-            f"This run is a subset ({ours['states_of_grid'].iloc[0]} states of the grid); the "
-            f"paper's rows are over all {PAPER_TRIALS}."
+            f"This run is a subset ({ours['states_of_grid'].iloc[0]} states of the grid); "
+            f"the paper's rows are over all {PAPER_TRIALS}."
         )
     if provenance:
         notes.append(provenance_line(provenance))
@@ -307,18 +318,13 @@ def provenance(out: Path, info: dict, trials: pd.DataFrame, partial: bool) -> di
     """Where the rows come from: the run's commit, config, dates, machine and n, and the
     commit that wrote the report."""
     config = info.get("config")
-    digest = (
-        hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:12]
-        if config
-        else ""
-    )
     machine = info.get("machine", {})
     return {
         "run_folder": str(out),
         "run_commit": info.get("git_commit", ""),
         "run_uncommitted_changes": info.get("git_uncommitted_changes", ""),
         "config": shipped_config_name(config) or "custom",
-        "config_sha256": digest,
+        "config_id": info.get("config_id", ""),
         "task": (config or {}).get("task", ""),
         "run_started": info.get("first_started", info.get("started", "")),
         "run_finished": info.get("finished", ""),
@@ -328,7 +334,7 @@ def provenance(out: Path, info: dict, trials: pd.DataFrame, partial: bool) -> di
         "states": int(trials["trial_id"].nunique()),
         "trials": len(trials),
         "partial": partial,
-        "report_commit": _git_commit(),
+        "report_commit": git_commit(),
         "report_written": datetime.now(UTC).isoformat(timespec="seconds"),
     }
 
@@ -337,7 +343,7 @@ def provenance_line(info: dict) -> str:
     partial = " PARTIAL (an unfinished run)." if info["partial"] else ""
     return (
         f"Run at commit {info['run_commit'][:10] or '?'} with config {info['config']} "
-        f"(sha256 {info['config_sha256']}), task {info['task']}, {info['states']} states, "
+        f"(config_id {info['config_id']}), task {info['task']}, {info['states']} states, "
         f"{info['trials']} trials; started {info['run_started']}, finished "
         f"{info['run_finished'] or '-'}; {info['machine']}; {info['versions']}. Report "
         f"written {info['report_written']} at commit {info['report_commit'][:10] or '?'}." + partial
@@ -372,12 +378,12 @@ def parameters_table(config: BenchConfig) -> pd.DataFrame:
     }
     rows = []
     for name in config.methods:
-        method = METHODS.get(name) if name in METHODS.names() else None
+        method = config.method(name) if name in METHODS.names() else None
         own = (
             {
                 f.name: getattr(method, f.name)
                 for f in dataclasses.fields(method)
-                if f.name != "name"
+                if f.name not in ("name", "label", "rpm")
             }
             if method is not None and dataclasses.is_dataclass(method)
             else {}
@@ -395,40 +401,52 @@ def parameters_table(config: BenchConfig) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def summary_lines(trials: pd.DataFrame) -> list[str]:
+def summary_lines(trials: pd.DataFrame, task: Task | None = None) -> list[str]:
+    """One line per method (and setting): its rates, ok count and medians."""
+    task = task or TASKS.get("straighten")
     lines = []
     for (method, setting), group in _groups(trials):
-        ok = int((group["status"] == "ok").sum())
+        ok = group[group["status"] == "ok"]
         failed = {s: int(n) for s, n in group["status"].value_counts().items() if s != "ok"}
         failures = ", ".join(f"{n} {s}" for s, n in failed.items()) or "none failed"
-        over, severed = int(group["overstretched"].sum()), int(group["severed"].sum())
-        distortion, registration = group["distortion_m2"], group["registration_s"]
+        parts = [
+            f"{int(group[c.name].fillna(False).astype(bool).sum())} of {len(group)} trials "
+            f"{c.heading}"
+            for c in _summarised(task)
+            if c.summary == "rate" and c.name in group
+        ]
+        medians = [
+            _median_text(c.heading, ok[c.name], c.scale, ".3g", f" {c.unit}".rstrip(), len(ok))
+            for c in _summarised(task)
+            if c.summary == "spread" and c.name in group
+        ]
+        medians.append(
+            _median_text("registration", group["registration_s"], 1e3, ".0f", " ms", len(group))
+        )
         lines.append(
-            f"{method_label(method)} ({method}{', ' + setting if setting else ''}): {over} of "
-            f"{len(group)} trials overstretched the "
-            f"rope, {severed} severed it; {ok} ran ok ({failures}); "
-            + _median_text("distortion", distortion, 1e5, ".3g", "e-5 m^2")
-            + ", "
-            + _median_text("registration", registration, 1e3, ".0f", " ms")
+            f"{method_label(method)} ({method}{', ' + setting if setting else ''}): "
+            + ", ".join(parts + [f"{len(ok)} ran ok ({failures})"])
+            + "; "
+            + ", ".join(medians)
             + "."
         )
     return lines
 
 
-def _median_text(name: str, values: pd.Series, scale: float, spec: str, unit: str) -> str:
+def _median_text(name: str, values: pd.Series, scale: float, spec: str, unit: str, of: int) -> str:
     measured = values.dropna()
     if measured.empty:
         return f"no {name} measured"
-    counted = "" if len(measured) == len(values) else f" (of {len(measured)} measured)"
+    counted = "" if len(measured) == of else f" (of {len(measured)} measured)"
     return f"median {name} {scale * measured.median():{spec}}{unit}{counted}"
 
 
 def unfinished_message(out: Path, info: dict) -> str:
     """What an unfinished run lacks, and the command that resumes it."""
     done = 0
-    if (out / "rows.csv").exists():
+    if (out / ROWS).exists():
         try:
-            rows = trials_frame(out / "rows.csv", torn_tail=True)
+            rows = trials_frame(out / ROWS, torn_tail=True)
             methods = set(info.get("config", {}).get("methods", ()))
             per_state = rows.groupby("trial_id")["method"].agg(set)
             done = int(sum(methods <= found for found in per_state))
@@ -472,7 +490,7 @@ def write_report(out: Path, partial: bool = False) -> list[Path]:
     """Write every report file into `out`, all or none; returns the paths written."""
     out = Path(out)
     try:
-        info = read_json(out / "run.json")
+        info = read_json(out / RUN)
     except FolderError as error:
         raise ReportError(str(error)) from None
     if info and "finished" not in info and not partial:
@@ -497,15 +515,16 @@ def write_report(out: Path, partial: bool = False) -> list[Path]:
 def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
     from tsmrpm_bench import figures as plots
 
+    task = _task(str(trials["task"].iloc[0]))
     rope_length_m = (config.simulation.rope if config else RopeConfig()).length_m
-    with_paper = config is None or config.task == "straighten"
-    grid_states = len(config.grid) if config else PAPER_TRIALS
-    table = table1(trials, with_paper, grid_states)
+    with_paper = task.name == "straighten"
+    grid_states = len(config.states) if config else PAPER_TRIALS
+    table = table1(trials, task, with_paper, grid_states)
     source = provenance(out, info, trials, partial)
     for key, value in source.items():
         table[key] = value
     table.to_csv(scratch / "table1.csv", index=False)
-    markdown = table1_markdown(table, source)
+    markdown = table1_markdown(table, task, source)
     (scratch / "table1.md").write_text(markdown)
     names = ["table1.csv", "table1.md"]
     if config is not None:
@@ -528,9 +547,9 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
         methods = list(dict.fromkeys(trials["method"]))
         drawn += plots.trial_figures(showcase, methods, config, demo, figures)
     if not with_paper:
-        notes.append(f"The paper's Table I is for the straighten task, not {config.task}.")
+        notes.append(f"The paper's Table I is for the straighten task, not {task.name}.")
     report = ["# Benchmark report" + (" (partial)" if partial else ""), ""]
-    report += [f"- {line}" for line in summary_lines(trials)] + [""]
+    report += [f"- {line}" for line in summary_lines(trials, task)] + [""]
     report += ["## Table I", "", markdown]
     report += [f"_{note}_\n" for note in notes]
     report += ["## Figures", ""]
@@ -539,7 +558,7 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
     report += ["## Provenance", ""]
     report += [f"- {key}: {value}" for key, value in source.items()] + [""]
     (scratch / "report.md").write_text("\n".join(report))
-    (scratch / "README.md").write_text(folder_readme())
+    (scratch / "README.md").write_text(folder_readme(task))
     return [*names, "figures", "report.md", "README.md"]
 
 
@@ -554,52 +573,18 @@ def _move_into(scratch: Path, out: Path, names: list[str]) -> list[Path]:
     return written
 
 
-def folder_readme() -> str:
-    """The README of a run folder: its files and the columns of its rows."""
-    described = dict(COLUMN_DOCS)
-    columns = "\n".join(f"- `{c}`: {described.get(c, '')}" for c in COLUMNS)
+def folder_readme(task: Task | None = None) -> str:
+    """The README of a run folder: its files and the columns of its rows (`task`'s)."""
+    task = task or TASKS.get("straighten")
+    columns = "\n".join(f"- `{c.name}`: {c.doc}" for c in columns_of(task))
     return FOLDER_README.format(columns=columns)
 
 
-COLUMN_DOCS = {
-    "trial_id": "the state's index in the grid (x slowest, theta_c fastest)",
-    "task": "the task's name",
-    "method": "the method's name (`parameters.csv` gives its settings)",
-    "p0_x_m": "root position P0, x (m)",
-    "p0_y_m": "root position P0, y (m)",
-    "theta0_deg": "root heading theta0 (deg)",
-    "l0_m": "length of the first side L0 (m)",
-    "theta_c_deg": "interior corner angle theta_c (deg)",
-    "noise_std_m": "standard deviation of the observation's Gaussian noise (m)",
-    "drop_fraction": "share of the rope's nodes the observation drops (the root is always seen)",
-    "setting": "the values of the config's swept settings for this trial, e.g. "
-    "`noise_std_m=0.002; drop_fraction=0.2`; empty without a sweep",
-    "registration_s": "the method's registration (shared with the methods declaring the same "
-    "one) plus its own transfer (s)",
-    "distortion_m2": "objective of Eq. (1) registering the demonstration's final shape onto the "
-    "trial's, both in their root's frame, with the run's registration settings (m^2)",
-    "paper_distortion_m2": "the same with the paper's plain algorithm (no affine "
-    "regularisation, one start), the measure of the paper's Table I (m^2)",
-    "max_gripper_distance_m": "largest distance between the grippers along the plan (m)",
-    "overstretched": "True when that distance exceeds the rope's length (the paper's criterion)",
-    "max_executed_distance_m": "largest gripper distance the simulation reached (m)",
-    "severed": "True when the simulated rope severed",
-    "severed_frame": "the waypoint being approached when it severed; empty if it did not",
-    "grasp_index": "the rope node the free arm grasped (0 = root)",
-    "ik_max_error_m": "largest IK tracking error (m)",
-    "sim_steps": "simulation steps",
-    "status": "ok, unreachable, unplannable, sim_error, error, or worker_died (the worker "
-    "process died running the state; a resumed run tries it again)",
-    "error": "the error's message where status is not ok",
-    "wall_s": "wall time of the trial (s)",
-    "config_id": "fingerprint of the config that ran the trial (all of it but the subset of "
-    "trials); a resumed run refuses rows of another",
-}
-
 FOLDER_README = """# A run of tsmrpm-bench
 
-A *state* is a grid point (P0, theta0, L0, theta_c), named by its index `trial_id`; a *trial*
-is a state planned by one method and simulated: one row of `trials.csv`.
+A *state* is one of the task's test states (for the paper's tasks a grid point (P0, theta0,
+L0, theta_c)); a *trial* is a state under one combination of the swept settings, named by
+`trial_id`; each method's run of it is one row of `trials.csv`.
 
 - `run.json`: the config, package versions, git commit, machine, start and end, totals.
 - `rows.csv`: rows appended as states finish (a resumed run continues it).
@@ -614,7 +599,7 @@ Columns of `trials.csv` (SI units; an empty cell is a value not measured):
 {columns}
 
 Folders written before the booleans and units were spelled out read the same
-(`tsmrpm_bench.rows.read_rows`): there `overstretched` and `severed` are 0/1,
+(`tsmrpm_bench.run_folder.read_rows`): there `overstretched` and `severed` are 0/1,
 `severed_frame` is -1 when the rope did not sever, `distortion` is `distortion_m2`, and
 `paper_distortion_m2` is absent.
 """
@@ -633,7 +618,7 @@ def _run_config(out: Path, info: dict) -> tuple[BenchConfig | None, Demonstratio
         raise ReportError(
             f"{out / 'run.json'}: the run's plug-ins cannot be loaded: {error}"
         ) from None
-    demo_path = out / "demos" / f"{config.task}.npz"
+    demo_path = out / DEMOS / f"{config.task}.npz"
     if not demo_path.exists():
         return config, None
     try:
@@ -645,19 +630,6 @@ def _run_config(out: Path, info: dict) -> tuple[BenchConfig | None, Demonstratio
 def _grid_size(config: dict) -> int:
     grid = config.get("grid") or {}
     return int(np.prod([len(v) for v in grid.values()])) if grid else 0
-
-
-def _git_commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
 
 
 def _integer(value) -> str:

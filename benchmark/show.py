@@ -89,8 +89,8 @@ def _replay_rendered(config, demo, trial_id, method, gui, render, view):
     ticks = [0]
     step_s = config.simulation.time_step_s
     every = max(1, round(FRAME_EVERY_S / step_s))
-    state = config.trial(trial_id)[1]
-    target = root_view_target(state.root_pose, config.simulation.rope.length_m)
+    trial = config.trial(trial_id)
+    target = root_view_target(trial.state.root_pose, config.simulation.rope.length_m)
     distance = 0.9 if view == "top" else 1.2
     with Scene(config.simulation, gui=gui) as scene:
 
@@ -103,7 +103,7 @@ def _replay_rendered(config, demo, trial_id, method, gui, render, view):
                 image = snapshot(scene.client, target, view, *FRAME_SIZE, distance=distance)
                 frames.append(Frame(image, ticks[0] * step_s, float(np.linalg.norm(gap[:2]))))
 
-        result = replay(trial_id, method, config, demo, scene, on_tick=on_tick)
+        result = replay(trial, method, demo, scene, on_tick=on_tick)
     return result, frames
 
 

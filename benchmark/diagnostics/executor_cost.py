@@ -23,8 +23,9 @@ from pathlib import Path
 
 from tsmrpm_bench import configs
 from tsmrpm_bench.config import BenchConfig, load_config
+from tsmrpm_bench.records import Row
 from tsmrpm_bench.sweep import RowLog, _run_all, pool_broke, process_pool
-from tsmrpm_bench.trial import TrialRow, state_columns
+from tsmrpm_bench.tasks import TASKS, columns_of, identity
 
 FEW, MANY = 20, 220
 
@@ -35,9 +36,10 @@ class NullRunner:
 
     config: BenchConfig
 
-    def __call__(self, trial_id: int) -> list[TrialRow]:
-        base = state_columns(trial_id, self.config)
-        return [TrialRow(**base, method=method) for method in self.config.methods]
+    def __call__(self, trial_id: int) -> list[Row]:
+        columns = columns_of(TASKS.get(self.config.task))
+        base = identity(self.config.trial(trial_id))
+        return [Row(columns, **base, method=method) for method in self.config.methods]
 
 
 def _cpu_s() -> float:
@@ -55,7 +57,8 @@ def sweep_cost(config: BenchConfig, states: int, executor: str) -> tuple[float, 
     with tempfile.TemporaryDirectory() as folder:
         context = dask_executor(1) if executor == "dask" else nullcontext()
         with context as cluster:
-            log = RowLog(Path(folder) / "rows.csv")
+            columns = [c.name for c in columns_of(TASKS.get(config.task))]
+            log = RowLog(Path(folder) / "rows.csv", columns)
             make = cluster.make if cluster else process_pool
             lost = cluster.worker_lost if cluster else pool_broke
             _run_all(list(range(states)), config, NullRunner(config), 1, make, lost, log, None)

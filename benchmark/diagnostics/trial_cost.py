@@ -3,7 +3,8 @@
 For each state, the CPU seconds (`time.process_time`) of its trials (observation, planning,
 execution, metrics) in one process, after one state of warm-up; the demonstration is recorded
 first and not counted. Only what every version of the harness has is used (`load_config`,
-`load_or_record`, `Scene`, `run_state`), so an older checkout's environment runs this file
+`load_or_record`, `Scene`, and `run_trial` or an older checkout's `run_state`), so an older
+checkout's environment runs this file
 too. One command measures both, on the same states::
 
     .venv/bin/python benchmark/diagnostics/trial_cost.py --against OLD [--stride 61]
@@ -46,8 +47,14 @@ def measure(
     load_config = _harness("config").load_config
     load_or_record = _harness("demonstration").load_or_record
     Scene = _harness("sim.scene").Scene
-    run_state = _harness("trial").run_state
+    trial_module = _harness("trial")
     config = load_config(config_path)
+
+    def run_state(trial_id, config, demo, scene):
+        if hasattr(trial_module, "run_trial"):  # since tasks own their trials
+            return trial_module.run_trial(config.trial(trial_id), demo, scene)
+        return trial_module.run_state(trial_id, config, demo, scene)
+
     states = trials if trials is not None else list(range(0, len(config.grid), stride))
     with tempfile.TemporaryDirectory() as demos, Scene(config.simulation) as scene:
         demo = load_or_record(Path(demos), config.task, config.demo_frames, config.simulation)
