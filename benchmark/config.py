@@ -82,7 +82,11 @@ class BenchConfig:
     # values: trial_id = setting * len(states) + state index, so without a sweep a trial's id
     # is its state's index (for the paper's tasks, in the grid).
 
-    # The config is frozen: what derives from it is computed once (every row asks for it).
+    # The config is frozen: what derives from it is computed once (every row asks for it),
+    # and not pickled: a worker derives it again once it has loaded the run's plug-ins.
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in ("settings", "states")}
+
     @functools.cached_property
     def settings(self) -> tuple[dict[str, Any], ...]:
         """Every combination of the swept values, {setting: value}, in trial-id order; one

@@ -532,20 +532,26 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
         names.append("parameters.csv")
     figures = scratch / "figures"
     figures.mkdir()
-    drawn = plots.row_figures(trials, rope_length_m, figures)
-    notes = []
-    showcase = plots.showcase_trial(trials)
-    if config is None or demo is None:
+    drawn, notes = [], []
+    if task.scores != PAPER_SCORES:
         notes.append(
-            "The trial figures need the run's run.json and demos/; this folder lacks them."
+            f"The figures are drawn for the paper's scores; the task {task.name} declares its "
+            "own, which its table summarises."
         )
-    elif showcase is None:
-        notes.append("No trial ran ok with every method, so no trial is shown.")
-    elif unknown := sorted(set(trials["method"]) - set(METHODS.names())):
-        notes.append(f"No trial is replayed: methods {', '.join(unknown)} are not registered.")
     else:
-        methods = list(dict.fromkeys(trials["method"]))
-        drawn += plots.trial_figures(showcase, methods, config, demo, figures)
+        drawn = plots.row_figures(trials, rope_length_m, figures)
+        showcase = plots.showcase_trial(trials)
+        if config is None or demo is None:
+            notes.append(
+                "The trial figures need the run's run.json and demos/; this folder lacks them."
+            )
+        elif showcase is None:
+            notes.append("No trial ran ok with every method, so no trial is shown.")
+        elif unknown := sorted(set(trials["method"]) - set(METHODS.names())):
+            notes.append(f"No trial is replayed: methods {', '.join(unknown)} are not registered.")
+        else:
+            methods = list(dict.fromkeys(trials["method"]))
+            drawn += plots.trial_figures(showcase, methods, config, demo, figures)
     if not with_paper:
         notes.append(f"The paper's Table I is for the straighten task, not {task.name}.")
     report = ["# Benchmark report" + (" (partial)" if partial else ""), ""]
