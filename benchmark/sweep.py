@@ -10,7 +10,7 @@ with it (a process pool's: all in flight; a Dask worker's: those it was running 
 queued): nothing more is submitted until the others finish, then the lost states are rerun
 one at a time, and the one that kills its worker again becomes a `worker_died` row, which a
 resumed run tries again. The workers die with the main process (:mod:`workers`), the folder
-is locked while the run writes it, and its metadata is written atomically (:mod:`folder`).
+is locked while the run writes it, and its metadata is written atomically (:mod:`run_folder`).
 """
 
 from __future__ import annotations

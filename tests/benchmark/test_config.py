@@ -6,8 +6,11 @@ from pathlib import Path
 import pytest
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import BenchConfig, ConfigError, load_config, parse_config
-from tsmrpm_bench.grid import PAPER_GRID, RopeState
-from tsmrpm_bench.trial import SETTING_COLUMNS, STATE_COLUMNS
+from tsmrpm_bench.grid import PAPER_GRID, ROPE_STATE_COLUMNS, RopeState
+from tsmrpm_bench.records import NodeObservation
+
+STATE_COLUMNS = [c.name for c in ROPE_STATE_COLUMNS]
+SETTING_COLUMNS = [*(c.name for c in NodeObservation.columns), "setting"]
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 PAPER = CONFIGS / "paper.toml"
@@ -73,7 +76,7 @@ def test_section_values_reach_the_library_and_simulation_configs():
 
     assert config.seed == 3
     assert config.trial_ids() == [3, 17]
-    assert (config.noise_std_m, config.drop_fraction) == (0.001, 0.1)
+    assert (config.observation.noise_std_m, config.observation.drop_fraction) == (0.001, 0.1)
     assert config.registration.rate == 0.9
     assert config.registration.T0 == 1.0 and type(config.registration.T0) is float
     assert config.simulation.settle_s == 0.2

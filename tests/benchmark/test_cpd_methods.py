@@ -9,15 +9,16 @@ import numpy as np
 import pytest
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import load_config
-from tsmrpm_bench.demonstration import Demonstration
 from tsmrpm_bench.grid import TRAINING_STATE
-from tsmrpm_bench.methods import METHODS, Observation, make_plans, max_gripper_distance
+from tsmrpm_bench.methods import METHODS, make_plans
+from tsmrpm_bench.records import Demonstration, Observation
 from tsmrpm_bench.report import parameters_table
-from tsmrpm_bench.trial import observe
+from tsmrpm_bench.tasks import max_gripper_distance
 
 from tests.benchmark.runs import SMOKE
+from tests.benchmark.test_methods import observed_state, with_observation
 from tests.benchmark.test_sweep import read_csv
-from tsmrpm import CPDConfig, RPMConfig
+from tsmrpm import CPDConfig
 
 STATES = range(0, 7350, 367)  # 21 states over the whole grid (367 is prime: every theta_c)
 CPD_METHODS = ("cpd", "tsm-cpd")
@@ -48,10 +49,10 @@ def test_both_methods_are_found_through_the_entry_point_as_a_plugin():
 
 
 def test_cpd_and_tsm_cpd_share_one_cpd_registration_and_none_with_tps_rpm():
-    requests = {name: METHODS.get(name).registration(RPMConfig()) for name in CPD_METHODS}
+    requests = {name: METHODS.get(name).registration() for name in CPD_METHODS}
 
     assert requests["cpd"] == requests["tsm-cpd"]
-    assert requests["cpd"] != METHODS.get("tps-rpm").registration(RPMConfig())
+    assert requests["cpd"] != METHODS.get("tps-rpm").registration()
 
 
 def test_the_parameters_table_shows_the_cpd_settings():
@@ -69,11 +70,15 @@ def test_on_the_training_rope_cpd_replays_the_demonstration_and_grasps_the_free_
     ideal = TRAINING_STATE.nodes(length_m, len(recorded) - 1)  # the grid's training state
 
     for points, tolerance_m, yaw_tolerance in [(recorded, 1e-9, 1e-9), (ideal, 0.025, 0.15)]:
-        plan = make_plans(("cpd",), demo, Observation(points, length_m), RPMConfig())["cpd"].plan
+        observation = Observation(points, length_m)
+        plan = make_plans((METHODS.get("cpd"),), demo, 0, observation)["cpd"].plan
+        grasp, motion = plan.grasp_of("free"), plan.motions[0]
 
-        assert plan.grasp_on == "points" and plan.grasp_index == len(points) - 1
-        np.testing.assert_allclose(plan.waypoints, demo.tcp_positions, rtol=0, atol=tolerance_m)
-        np.testing.assert_allclose(plan.yaws, _demonstrated_yaws(demo), rtol=0, atol=yaw_tolerance)
+        assert grasp.on == "points" and grasp.index == len(points) - 1
+        np.testing.assert_allclose(motion.waypoints, demo.tcp_positions, rtol=0, atol=tolerance_m)
+        np.testing.assert_allclose(
+            motion.yaws, _demonstrated_yaws(demo), rtol=0, atol=yaw_tolerance
+        )
     # The settled rope lies within 0.1 mm of the ideal one, yet the waypoints far from the
     # rope move by up to 2 cm: EM fits the clouds exactly, sigma^2 collapses, and with it the
     # regularisation lambda sigma^2 of CPD's M-step, so the wide kernel's weights grow large.
@@ -84,20 +89,21 @@ def _planned(config, demo, method: str):
     """(largest planned gripper distance, grasped rope node) per state of STATES."""
     distances, nodes = [], []
     for trial_id in STATES:
-        observed = observe(config.grid.state(trial_id), trial_id, config)
-        planned = make_plans((method,), demo, observed.observation, config.registration)[method]
+        observed = observed_state(config, trial_id)
+        planned = make_plans((config.method(method),), demo, 0, observed.observation)[method]
         plan = planned.plan
-        on_rope = plan.grasp_on == "rope"
-        node = plan.grasp_index if on_rope else observed.node_indices[plan.grasp_index]
+        grasp = plan.grasp_of("free")
+        node = grasp.index if grasp.on == "rope" else observed.node_indices[grasp.index]
         rope_nodes = observed.nodes
-        distances.append(max_gripper_distance(rope_nodes[0], rope_nodes[node], plan.waypoints))
+        waypoints = plan.motions[0].waypoints
+        distances.append(max_gripper_distance(rope_nodes[0], rope_nodes[node], waypoints))
         nodes.append(int(node))
     return np.array(distances), np.array(nodes)
 
 
 @pytest.mark.parametrize("noise_std_m", [0.0, 0.005])
 def test_tsm_cpd_never_plans_beyond_the_rope_where_cpd_does(demo, noise_std_m):
-    config = dataclasses.replace(load_config(SMOKE), noise_std_m=noise_std_m)
+    config = with_observation(load_config(SMOKE), noise_std_m=noise_std_m)
     rope = config.simulation.rope
 
     tsm_distances, tsm_nodes = _planned(config, demo, "tsm-cpd")
@@ -110,14 +116,17 @@ def test_tsm_cpd_never_plans_beyond_the_rope_where_cpd_does(demo, noise_std_m):
 
 
 def test_shared_and_separate_registrations_give_the_same_plans(demo):
-    config = dataclasses.replace(load_config(SMOKE), noise_std_m=0.005)
-    observed = observe(config.grid.state(2121), 2121, config)
+    config = with_observation(load_config(SMOKE), noise_std_m=0.005)
+    observed = observed_state(config, 2121)
+    methods = tuple(config.method(name) for name in CPD_METHODS)
 
-    together = make_plans(CPD_METHODS, demo, observed.observation, config.registration)
-    for name in CPD_METHODS:
-        alone = make_plans((name,), demo, observed.observation, config.registration)[name].plan
-        np.testing.assert_array_equal(together[name].plan.waypoints, alone.waypoints)
-        assert together[name].plan.grasp_index == alone.grasp_index
+    together = make_plans(methods, demo, 0, observed.observation)
+    for method in methods:
+        name = method.name
+        alone = make_plans((method,), demo, 0, observed.observation)[name].plan
+        shared = together[name].plan
+        np.testing.assert_array_equal(shared.motions[0].waypoints, alone.motions[0].waypoints)
+        assert shared.grasp_of("free").index == alone.grasp_of("free").index
 
 
 def test_cpd_methods_run_end_to_end_through_the_cli_and_the_report(smoke_run, tmp_path):

@@ -203,8 +203,9 @@ class SceneLoggingRunner(TrialRunner):
 
     def __call__(self, trial_id: int) -> list:
         rows = super().__call__(trial_id)
+        scene = self._scene(self.config.trial(trial_id))
         with open(self.log, "a") as file:
-            file.write(f"{os.getpid()} {id(self._scene())}\n")
+            file.write(f"{os.getpid()} {id(scene)}\n")
         return rows
 
 

@@ -6,8 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 from tsmrpm_bench.config import load_config
-from tsmrpm_bench.demonstration import Demonstration
-from tsmrpm_bench.methods import make_plans, max_gripper_distance
+from tsmrpm_bench.methods import make_plans
+from tsmrpm_bench.records import Demonstration, NodeObservation
+from tsmrpm_bench.tasks import max_gripper_distance
 from tsmrpm_bench.trial import observe
 
 from tests.benchmark.runs import SMOKE
@@ -20,23 +21,35 @@ def demo(smoke_run):
     return Demonstration.load(smoke_run[0] / "demos" / "straighten.npz")[0]
 
 
+def with_observation(config, **settings):
+    """`config` with the observation model's `settings` (noise, dropped points)."""
+    return dataclasses.replace(config, observation=NodeObservation(**settings))
+
+
+def observed_state(config, trial_id):
+    """What the trial `trial_id` of `config` observes before its first step."""
+    trial = config.trial(trial_id)
+    rope = config.simulation.rope
+    return observe(trial, trial.state.nodes(rope.length_m, rope.segments), 0)
+
+
 def _planned_distances(config, demo, method):
     distances = []
     for trial_id in STATES:
-        observed = observe(config.grid.state(trial_id), trial_id, config)
-        planned = make_plans((method,), demo, observed.observation, config.registration)[method]
+        observed = observed_state(config, trial_id)
+        planned = make_plans((config.method(method),), demo, 0, observed.observation)[method]
         plan = planned.plan
-        node = (
-            plan.grasp_index if plan.grasp_on == "rope" else observed.node_indices[plan.grasp_index]
-        )
+        grasp = plan.grasp_of("free")
+        node = grasp.index if grasp.on == "rope" else observed.node_indices[grasp.index]
         nodes = observed.nodes
-        distances.append(max_gripper_distance(nodes[0], nodes[node], plan.waypoints))
+        waypoints = plan.motions[0].waypoints
+        distances.append(max_gripper_distance(nodes[0], nodes[node], waypoints))
     return np.array(distances)
 
 
 @pytest.mark.parametrize("noise_std_m", [0.002, 0.005])
 def test_tsm_rpm_with_the_known_length_never_overstretches_a_noisy_rope(demo, noise_std_m):
-    config = dataclasses.replace(load_config(SMOKE), noise_std_m=noise_std_m)
+    config = with_observation(load_config(SMOKE), noise_std_m=noise_std_m)
     length = config.simulation.rope.length_m
 
     known = _planned_distances(config, demo, "tsm-rpm")
@@ -48,21 +61,20 @@ def test_tsm_rpm_with_the_known_length_never_overstretches_a_noisy_rope(demo, no
 
 def test_on_exact_observations_the_known_length_changes_no_plan(demo):
     config = load_config(SMOKE)
+    methods = (config.method("tsm-rpm"), config.method("tsm-rpm-paper"))
     for trial_id in config.trial_ids():
-        observed = observe(config.grid.state(trial_id), trial_id, config)
-        plans = make_plans(
-            ("tsm-rpm", "tsm-rpm-paper"), demo, observed.observation, config.registration
-        )
+        observed = observed_state(config, trial_id)
+        plans = make_plans(methods, demo, 0, observed.observation)
         known, paper = plans["tsm-rpm"].plan, plans["tsm-rpm-paper"].plan
-        assert known.grasp_index == paper.grasp_index
-        np.testing.assert_array_equal(known.waypoints, paper.waypoints)
-        np.testing.assert_array_equal(known.yaws, paper.yaws)
+        assert known.grasp_of("free").index == paper.grasp_of("free").index
+        np.testing.assert_array_equal(known.motions[0].waypoints, paper.motions[0].waypoints)
+        np.testing.assert_array_equal(known.motions[0].yaws, paper.motions[0].yaws)
 
 
 def test_the_observed_root_is_where_the_root_gripper_holds_it():
-    config = dataclasses.replace(load_config(SMOKE), noise_std_m=0.005, drop_fraction=0.5)
+    config = with_observation(load_config(SMOKE), noise_std_m=0.005, drop_fraction=0.5)
     for trial_id in config.trial_ids():
-        observed = observe(config.grid.state(trial_id), trial_id, config)
+        observed = observed_state(config, trial_id)
         np.testing.assert_array_equal(observed.observation.points[0], observed.nodes[0])
         assert observed.node_indices[0] == 0
         assert not np.allclose(

@@ -15,7 +15,7 @@ from tsmrpm_bench.plugins import PluginError, Registry
 from tsmrpm_bench.sim.scene import Scene
 from tsmrpm_bench.sweep import run_sweep
 from tsmrpm_bench.tasks import TASKS
-from tsmrpm_bench.trial import run_state
+from tsmrpm_bench.trial import run_trial
 
 from tests.benchmark.runs import SMOKE
 from tests.benchmark.test_sweep import by_key, key, read_csv
@@ -45,9 +45,7 @@ def test_every_built_in_method_in_one_config_gives_ok_rows(smoke_run, tmp_path):
 
 
 def test_methods_share_a_registration_only_when_they_declare_the_same_one():
-    from tsmrpm import RPMConfig
-
-    requests = {name: METHODS.get(name).registration(RPMConfig()) for name in BUILT_IN}
+    requests = {name: METHODS.get(name).registration() for name in BUILT_IN}
 
     assert requests["tps-rpm"] == requests["tsm-rpm"]
     assert requests["tps-rpm-anchored"] == requests["tsm-rpm-anchored"]
@@ -79,7 +77,8 @@ def test_a_method_from_a_plugin_file_runs_through_the_sweep_and_the_report(smoke
             assert ours.pop("config_id") != theirs.pop("config_id")
             assert ours == theirs
     table = (out / "table1.md").read_text()
-    assert "tps-rpm-clamped" in table
+    # The table names a method by its label: the plug-in's own, not the TPS-RPM it extends.
+    assert "| TPS-RPM (clamped) | this run" in table
     assert (out / "figures" / "final_shapes.png").exists()  # a panel per method, the plug-in too
 
 
@@ -123,7 +122,7 @@ def test_a_task_from_a_plugin_runs_one_trial(tmp_path):
     demo = load_or_record(tmp_path / "demos", bench.task, bench.demo_frames, bench.simulation)
 
     with Scene(bench.simulation) as scene:
-        outcome = run_state(2121, bench, demo, scene)[0]
+        outcome = run_trial(bench.trial(2121), demo, scene)[0]
         assert len(scene.fixtures) == 1  # the post stood in the trial's scene
 
     assert outcome.row.task == "straighten-beside-post" and outcome.row.status == "ok"

@@ -15,13 +15,16 @@ from pathlib import Path
 import pytest
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import load_config
+from tsmrpm_bench.grid import ROPE_STATE_COLUMNS
+from tsmrpm_bench.records import NodeObservation
 from tsmrpm_bench.sweep import _round
-from tsmrpm_bench.trial import SETTING_COLUMNS, STATE_COLUMNS
 
 from tests.benchmark.runs import REPO, SMOKE, bench, bench_command, data_lines
 from tests.benchmark.test_sweep import read_csv, without_timing
 
 METHODS = ("tps-rpm", "tsm-rpm")
+STATE_COLUMNS = [column.name for column in ROPE_STATE_COLUMNS]
+SETTING_COLUMNS = [*(column.name for column in NodeObservation.columns), "setting"]
 
 
 def refused(argv: list[str], capsys) -> str:
@@ -440,10 +443,10 @@ def test_rows_of_an_older_row_format_are_not_resumed_into(smoke_run, tmp_path, c
 
 
 def test_a_dry_run_waits_for_no_one_but_is_refused_while_a_run_holds_the_folder(tmp_path, capsys):
-    from tsmrpm_bench import folder
+    from tsmrpm_bench import run_folder
 
     out = tmp_path / "out"
-    with folder.hold(out):
+    with run_folder.hold(out):
         err = refused(["run", "--config", "smoke", "--out", str(out), "--dry-run"], capsys)
     assert "being written by another run" in err
     assert not (out / "states.csv").exists()

@@ -5,7 +5,7 @@ import json
 import shutil
 
 from tsmrpm_bench.cli import main
-from tsmrpm_bench.rows import read_rows, trials_frame
+from tsmrpm_bench.run_folder import read_rows, trials_frame
 
 OLD_RENAMES = {"distortion_m2": "distortion"}
 

@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import BenchConfig, ConfigError, load_config, parse_config
-from tsmrpm_bench.trial import TIMING_COLUMNS, observe
+from tsmrpm_bench.records import TIMING_COLUMNS, NodeObservation
+from tsmrpm_bench.trial import observe
 
 from tests.benchmark.test_sweep import read_csv
 from tsmrpm import RPMConfig
@@ -25,17 +26,19 @@ def test_lists_of_settings_cross_the_grid_setting_by_setting():
     )
     assert config.trial_count() == 4 * size
     assert config.trial_ids() == [s * size + t for s in range(4) for t in (3, 11)]
-    setting, state, grid_index = config.trial(2 * size + 11)  # noise 5 mm, nothing dropped
-    assert (setting.noise_std_m, setting.drop_fraction, setting.sweep) == (0.005, 0.0, ())
-    assert grid_index == 11 and state == config.grid.state(11)
-    assert (config.noise_std_m, config.drop_fraction) == (0.0, 0.0)  # the first values
+    trial = config.trial(2 * size + 11)  # noise 5 mm, nothing dropped
+    assert trial.observation == NodeObservation(noise_std_m=0.005, drop_fraction=0.0)
+    assert trial.setting == "noise_std_m=0.005; drop_fraction=0.0"
+    assert trial.state_index == 11 and trial.state == config.grid.state(11)
+    assert config.observation == NodeObservation(0.0, 0.0)  # the first values
 
 
 def test_a_registration_setting_sweeps_too_and_each_value_is_checked():
     config = parse_config({"registration": {"lam0": [1.0, 0.5], "rotation_starts": 3}})
-    setting, _, _ = config.trial(len(config.grid))
-    assert setting.registration == RPMConfig(lam0=0.5, rotation_starts=3)
+    trial = config.trial(len(config.grid))
+    assert {method.rpm for method in trial.methods} == {RPMConfig(lam0=0.5, rotation_starts=3)}
     assert config.registration == RPMConfig(lam0=1.0, rotation_starts=3)
+    assert trial.measure == config.registration  # the scores measure with the first values
 
     with pytest.raises(ConfigError, match=r"RPMConfig.rate"):
         parse_config({"registration": {"rate": [0.9, 1.5]}})
@@ -55,7 +58,9 @@ def test_a_registration_setting_sweeps_too_and_each_value_is_checked():
 
 
 def test_a_single_value_list_is_no_sweep_and_configs_without_one_keep_their_dict():
-    assert parse_config({"observation": {"noise_std_m": [0.002]}}) == BenchConfig(noise_std_m=0.002)
+    assert parse_config({"observation": {"noise_std_m": [0.002]}}) == BenchConfig(
+        observation=NodeObservation(noise_std_m=0.002)
+    )
     assert "sweep" not in BenchConfig().to_dict()
     swept = parse_config({"observation": NOISE})
     assert BenchConfig.from_dict(swept.to_dict()) == swept
@@ -63,11 +68,11 @@ def test_a_single_value_list_is_no_sweep_and_configs_without_one_keep_their_dict
 
 def test_every_setting_of_a_state_sees_the_same_draws_scaled():
     config = parse_config({"observation": {"noise_std_m": [0.002, 0.004]}})
-    low, state, index = config.trial(5)
-    high = config.trial(len(config.grid) + 5)[0]
-    exact = state.nodes()
+    low, high = config.trial(5), config.trial(len(config.grid) + 5)
+    assert low.state == high.state and low.state_index == high.state_index == 5
+    exact = low.state.nodes()
 
-    a, b = (observe(state, index, setting).observation.points for setting in (low, high))
+    a, b = (observe(trial, exact, 0).observation.points for trial in (low, high))
 
     assert a[1:] - exact[1:] == pytest.approx((b[1:] - exact[1:]) / 2, abs=1e-15)
 

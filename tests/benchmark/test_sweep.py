@@ -19,8 +19,11 @@ from pathlib import Path
 import pytest
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import load_config
-from tsmrpm_bench.sweep import compiled_for, process_pool, run_sweep
-from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS, TIMING_COLUMNS
+from tsmrpm_bench.grid import ROPE_STATE_COLUMNS
+from tsmrpm_bench.records import TIMING_COLUMNS
+from tsmrpm_bench.run_folder import compiled_for
+from tsmrpm_bench.sweep import process_pool, run_sweep
+from tsmrpm_bench.tasks import TASKS, columns_of
 
 from tests.benchmark.runs import (
     CRASHING_TRIAL,
@@ -32,6 +35,8 @@ from tests.benchmark.runs import (
     run_killed_after_rows,
 )
 
+COLUMNS = [column.name for column in columns_of(TASKS.get("straighten"))]
+STATE_COLUMNS = [column.name for column in ROPE_STATE_COLUMNS]
 SMOKE_STATES = 24
 METHODS = ("tps-rpm", "tsm-rpm")
 ROPE_LENGTH_M = 0.40

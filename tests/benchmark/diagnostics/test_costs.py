@@ -5,7 +5,11 @@ from tsmrpm_bench import configs
 from tsmrpm_bench.config import load_config
 from tsmrpm_bench.diagnostics.executor_cost import NullRunner, sweep_cost
 from tsmrpm_bench.diagnostics.trial_cost import compare, measure
-from tsmrpm_bench.trial import COLUMNS, STATE_COLUMNS
+from tsmrpm_bench.grid import ROPE_STATE_COLUMNS
+from tsmrpm_bench.tasks import TASKS, columns_of
+
+COLUMNS = [column.name for column in columns_of(TASKS.get("straighten"))]
+STATE_COLUMNS = [column.name for column in ROPE_STATE_COLUMNS]
 
 
 def test_trial_cost_times_every_state_asked_for():
@@ -33,7 +37,7 @@ def test_null_runner_rows_are_a_state_s_rows_without_results():
     rows = NullRunner(config)(1234)
 
     assert [row.method for row in rows] == list(config.methods)
-    state = config.trial(1234)[1]
+    state = config.trial(1234).state
     for row in rows:
         assert row.trial_id == 1234 and row.status == "ok"
         assert all(getattr(row, column) == getattr(state, column) for column in STATE_COLUMNS)

@@ -1,16 +1,17 @@
 """A task from outside the package: straighten the rope with a post standing 12 cm to the
-root's right (it takes fixtures, a teacher and a metric, as a knot-tying task would)."""
+root's right (it takes fixtures, a teacher and a metric, as a knot-tying task would): the
+paper's scores, with its own shape distortion."""
 
 from dataclasses import dataclass
 
 import numpy as np
 from tsmrpm_bench.grid import TRAINING_STATE, RopeState
 from tsmrpm_bench.sim.records import Cylinder
-from tsmrpm_bench.tasks import Straighten, register_task
+from tsmrpm_bench.tasks import PaperScores, RopeTask, Straighten, register_task
 
 
 @dataclass(frozen=True)
-class StraightenBesidePost:
+class StraightenBesidePost(PaperScores, RopeTask):
     name: str = "straighten-beside-post"
     training_state: RopeState = TRAINING_STATE
 

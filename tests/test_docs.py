@@ -1,0 +1,92 @@
+"""The README stays the front door, its links resolve, and the site builds without a warning."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import tsmrpm
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+DOCS = ROOT / "docs"
+MAX_README_LINES = 300
+
+FENCE = re.compile(r"^(```|~~~).*?^\1", flags=re.DOTALL | re.MULTILINE)
+LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
+HEADING = re.compile(r"^#{1,6}\s+(.+?)\s*#*\s*$", flags=re.MULTILINE)
+PYTHON_BLOCK = re.compile(r"```python\n(.*?)```", flags=re.DOTALL)
+
+
+def prose(markdown: str) -> str:
+    """The text outside fenced code blocks, where links and headings are."""
+    return FENCE.sub("", markdown)
+
+
+def anchor(heading: str) -> str:
+    """The anchor GitHub (and mkdocs' toc) gives a heading: lower case, punctuation dropped."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def anchors(path: Path) -> set[str]:
+    return {anchor(heading) for heading in HEADING.findall(prose(path.read_text()))}
+
+
+def relative_links(path: Path) -> list[str]:
+    targets = LINK.findall(prose(path.read_text()))
+    return [target for target in targets if not re.match(r"[a-z][a-z0-9+.-]*:", target)]
+
+
+def test_readme_is_short():
+    lines = README.read_text().splitlines()
+    assert len(lines) <= MAX_README_LINES, (
+        f"README.md has {len(lines)} lines, at most {MAX_README_LINES}: move the rest to docs/"
+    )
+
+
+def test_readme_links_resolve():
+    links = relative_links(README)
+    assert links, "README.md links into docs/"
+    broken = []
+    for link in links:
+        target, _, fragment = link.partition("#")
+        path = (README.parent / target).resolve() if target else README
+        if not path.exists():
+            broken.append(f"{link}: no file {path.relative_to(ROOT)}")
+        elif fragment and path.suffix == ".md" and fragment not in anchors(path):
+            broken.append(f"{link}: no heading with anchor #{fragment}")
+    assert not broken, "README.md has broken links:\n" + "\n".join(broken)
+
+
+def test_site_builds_strictly(tmp_path):
+    """`mkdocs build --strict` fails on any warning: a broken link or anchor, a page left out
+    of the nav, a docstring mkdocstrings cannot read. Every public name of `tsmrpm` renders."""
+    site = tmp_path / "site"
+    command = [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)]
+    command += ["--config-file", str(ROOT / "mkdocs.yml")]
+    build = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
+    assert build.returncode == 0, build.stdout + build.stderr
+    api = (site / "api" / "tsmrpm" / "index.html").read_text()
+    rendered = set(re.findall(r'id="tsmrpm(?:\.\w+)*\.(\w+)"', api))
+    missing = sorted(set(tsmrpm.__all__) - {"__version__"} - rendered)
+    assert not missing, f"the API reference lacks {missing}"
+
+
+DOC_EXAMPLES = [
+    (page, index, code)
+    for page in sorted(DOCS.rglob("*.md"))
+    for index, code in enumerate(PYTHON_BLOCK.findall(page.read_text()))
+]
+
+
+@pytest.mark.parametrize(
+    "page, index, code",
+    DOC_EXAMPLES,
+    ids=[f"{page.relative_to(DOCS)}-{index}" for page, index, _ in DOC_EXAMPLES],
+)
+def test_docs_example_runs(page, index, code, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    name = f"{page.relative_to(ROOT)} example {index}"
+    exec(compile(code, name, "exec"), {"__name__": "__docs__"})
