@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # editable install links the files anew.
 PACKAGE_DIRS := tsmrpm benchmark benchmark/diagnostics sim assets $(wildcard assets/*/) configs
 
-.PHONY: install test bench docs lint clean
+.PHONY: install test bench docs lint typecheck clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -36,6 +36,9 @@ docs: install
 lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# mypy follows `tsmrpm_bench` through the strict editable install; not yet clean (see docs).
+typecheck: install
 	$(BIN)/mypy
 
 clean:
