@@ -277,8 +277,27 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
 def _swept(section: str, table: dict, source: str, sweep: list) -> dict:
     """`table` with each list of values replaced by its first; the lists of several values,
     each value checked on its own, appended to `sweep` as ("section.key", values)."""
-    scalars = {key: value[0] if isinstance(value, list) and value else value
-               for key, value in table.items()}  # fmt: skip
+    scalars = _first_values(table)
+
+    def check(key, item):
+        if section == "observation":
+            return _observation({key: item}, source)[key]
+        # beside the section's other settings (their first values)
+        return getattr(_dataclass(RPMConfig, {**scalars, key: item}, source, section), key)
+
+    _sweep_lists(section, table, check, source, sweep)
+    return scalars
+
+
+def _first_values(table: dict) -> dict:
+    """`table` with each list of values replaced by its first."""
+    return {key: value[0] if isinstance(value, list) and value else value
+            for key, value in table.items()}  # fmt: skip
+
+
+def _sweep_lists(section: str, table: dict, check, source: str, sweep: list) -> None:
+    """Append each list of several values in `table`, every value `check(key, value)`ed on
+    its own, to `sweep` as ("section.key", values); a list of 1 is a scalar."""
     for key, value in table.items():
         if not isinstance(value, list):
             continue
@@ -287,18 +306,11 @@ def _swept(section: str, table: dict, source: str, sweep: list) -> dict:
                 f"{source}: {section}.{key} must list 1 to {MAX_AXIS_VALUES} values, got "
                 f"{len(value)}"
             )
-        if section == "observation":
-            checked = [_observation({key: item}, source)[key] for item in value]
-        else:
-            checked = [  # beside the section's other settings (their first values)
-                getattr(_dataclass(RPMConfig, {**scalars, key: item}, source, section), key)
-                for item in value
-            ]
+        checked = [check(key, item) for item in value]
         if len(set(checked)) != len(checked):  # 0 and 0.0, 1 and 1.0 are one value
             raise ConfigError(f"{source}: {section}.{key} lists a value twice")
         if len(value) > 1:
             sweep.append((f"{section}.{key}", tuple(checked)))
-    return scalars
 
 
 # A method's fields that a config does not set: its name, and `rpm`, which [registration] sets.
@@ -328,51 +340,29 @@ def _methods(tables: dict, methods, source: str, sweep: list) -> tuple:
                     f"{source}: unknown key '{key}' in [{section}]; the method's settings are "
                     f"{', '.join(sorted(settable)) or 'none'}"
                 )
-        scalars = {key: value[0] if isinstance(value, list) and value else value
-                   for key, value in table.items()}  # fmt: skip
+        scalars = _first_values(table)
         own = _method_fields(method, scalars, source, section)
-        for key, value in table.items():
-            if not isinstance(value, list):
-                continue
-            if not value or len(value) > MAX_AXIS_VALUES:
-                raise ConfigError(
-                    f"{source}: {section}.{key} must list 1 to {MAX_AXIS_VALUES} values, got "
-                    f"{len(value)}"
-                )
-            checked = [
-                _method_fields(method, {**scalars, key: item}, source, section)[key]
-                for item in value
-            ]
-            if len(set(checked)) != len(checked):
-                raise ConfigError(f"{source}: {section}.{key} lists a value twice")
-            if len(value) > 1:
-                sweep.append((f"{section}.{key}", tuple(checked)))
+
+        def check(key, item, method=method, scalars=scalars, section=section):
+            return _method_fields(method, {**scalars, key: item}, source, section)[key]
+
+        _sweep_lists(section, table, check, source, sweep)
         settings.append((name, tuple(sorted(own.items()))))
     return tuple(settings)
 
 
 def _method_fields(method, table: dict, source: str, section: str) -> dict:
-    """`table`'s values checked as the method's fields (by the type of their defaults), and
-    the method made with them (its own checks)."""
+    """`table`'s values checked as the method's fields (by the type of their values on the
+    registered method), and the method made with them (its own checks)."""
     values = {}
     for key, value in table.items():
         default = getattr(method, key)
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise ConfigError(f"{source}: {section}.{key} must be true or false, got {value!r}")
-        elif isinstance(default, int):
-            value = _integer(value, source, f"{section}.{key}")
-        elif isinstance(default, float):
-            value = _number(value, source, f"{section}.{key}")
-        elif isinstance(default, str):
-            if not isinstance(value, str):
-                raise ConfigError(f"{source}: {section}.{key} must be a string, got {value!r}")
-        else:
+        if not isinstance(default, bool | int | float | str):
             raise ConfigError(
                 f"{source}: {section}.{key} is a {type(default).__name__}, which a config "
                 "does not set"
             )
-        values[key] = value
+        values[key] = _checked(default, value, source, f"{section}.{key}")
     try:
         dataclasses.replace(method, **values)
     except (TypeError, ValueError) as error:
@@ -542,31 +532,35 @@ def _dataclass(cls, table: dict, source: str, section: str, **extra):
     for key in table:
         if key not in known:
             raise ConfigError(f"{source}: unknown key '{key}' in [{section}]")
+    defaults = cls()
     values = dict(extra)
-    for f in dataclasses.fields(cls):
-        if f.name not in table:
-            continue
-        key, value, default = f"{section}.{f.name}", table[f.name], getattr(cls(), f.name)
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
-        elif isinstance(default, int):
-            value = _integer(value, source, key)
-        elif isinstance(default, float):
-            value = _number(value, source, key)
-        elif isinstance(default, tuple):
-            if not isinstance(value, list) or len(value) != len(default):
-                raise ConfigError(
-                    f"{source}: {key} must be a list of {len(default)} numbers, got {value!r}"
-                )
-            value = tuple(_number(v, source, key) for v in value)
-        elif isinstance(default, str) and not isinstance(value, str):
-            raise ConfigError(f"{source}: {key} must be a string, got {value!r}")
-        values[f.name] = value
+    for name, value in table.items():
+        values[name] = _checked(getattr(defaults, name), value, source, f"{section}.{name}")
     try:
         return cls(**values)
     except ValueError as error:
         raise ConfigError(f"{source}: [{section}] {error}") from None
+
+
+def _checked(default, value, source: str, key: str):
+    """`value` checked against the type of the field's `default` (bool, int, float, a tuple
+    of numbers, str; anything else as it is)."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
+    elif isinstance(default, int):
+        value = _integer(value, source, key)
+    elif isinstance(default, float):
+        value = _number(value, source, key)
+    elif isinstance(default, tuple):
+        if not isinstance(value, list) or len(value) != len(default):
+            raise ConfigError(
+                f"{source}: {key} must be a list of {len(default)} numbers, got {value!r}"
+            )
+        value = tuple(_number(v, source, key) for v in value)
+    elif isinstance(default, str) and not isinstance(value, str):
+        raise ConfigError(f"{source}: {key} must be a string, got {value!r}")
+    return value
 
 
 def _number(
