@@ -26,7 +26,6 @@ def record(task_name: str, frames: int, scene: Scene) -> Demonstration:
     nodes = state.nodes(config.rope.length_m, config.rope.segments)
     steps = task.teacher(frames, config)
     run = Run.start(scene, nodes, state.root_pose, task.fixtures(nodes, config))
-    held: dict[str, int] = {}
     recorded = []
     for index, step in enumerate(steps):
         ended = run.perform(step)
@@ -39,9 +38,7 @@ def record(task_name: str, frames: int, scene: Scene) -> Demonstration:
                 f"{execution.status}, severed {execution.severed}, {frames_done} of "
                 f"{step.frames} frames. {execution.error}"
             )
-        for arm in step.releases:
-            held.pop(arm, None)
-        held.update({grasp.arm: grasp.node for grasp in step.grasps})
+        held = run.held_nodes()
         grasp_index = held.get(step.motions[0].arm, -1) if step.motions else -1
         recorded.append(
             DemoStep(

@@ -15,7 +15,7 @@ import threading
 import time
 from collections.abc import Callable
 from contextlib import suppress
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from tsmrpm_bench.config import BenchConfig
@@ -114,12 +114,8 @@ def run_trial(
                       error=error_message(error))  # fmt: skip
             outcome = TrialOutcome(row, (observed,), (), None)
         wall_s = time.perf_counter() - method_started + shared_s
-        outcomes.append(TrialOutcome(outcome.row.replace(wall_s=wall_s), *_rest(outcome)))
+        outcomes.append(replace(outcome, row=outcome.row.replace(wall_s=wall_s)))
     return outcomes
-
-
-def _rest(outcome: TrialOutcome) -> tuple:
-    return outcome.observed, outcome.plans, outcome.execution
 
 
 class _MethodTrial:
@@ -140,13 +136,11 @@ class _MethodTrial:
         run: Run | None = None
         ended: Execution | None = None
         for index in range(len(self.demo.steps)):
-            if index == 0:
+            if index == 0 or getattr(self.method, "observes_once", False):
                 observed = first
             else:
-                if getattr(self.method, "observes_once", False):
-                    observed = first
-                else:
-                    observed = observe(self.trial, run.nodes()[:, : first.nodes.shape[1]], index)
+                observed = observe(self.trial, run.nodes()[:, : first.nodes.shape[1]], index)
+            if index > 0:
                 planned = make_plans((self.method,), self.demo, index, observed.observation)[
                     self.method.name
                 ]

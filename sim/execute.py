@@ -42,6 +42,8 @@ class Run:
         self.severed_time = float("nan")
         self.holds: dict[str, tuple[int, bool, int]] = {}  # arm -> (constraint, rigid, node)
         self.records: list[StepRecord] = []
+        # The current step's frames: the rope and each moving arm's pose at each waypoint.
+        self.frames: list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]] = []
         self.nodes_now = np.empty((scene.config.rope.segments + 1, 3))
         self.settle_ticks = int(round(scene.config.settle_s / scene.config.time_step_s))
         self.finished: Execution | None = None
@@ -83,7 +85,7 @@ class Run:
         if self.finished is not None:
             raise RuntimeError("Expected no step after the run ended.")
         self.step_index += 1
-        self.frames: list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]] = []
+        self.frames = []
         start = self.scene.rope.nodes()
         segments = self.scene.config.rope.segments
         for grasp in step.grasps:
@@ -308,7 +310,14 @@ def execute(
     on_tick : callable, optional
         Called after every physics step (e.g. to render frames of a replay).
     """
-    waypoints = _checked_waypoints(waypoints, yaws, grasp_index, scene.config.rope.segments)
+    waypoints = _checked_waypoints(waypoints)
+    if yaws is not None and np.shape(yaws) != (len(waypoints),):
+        raise ValueError(
+            f"Expected `yaws` to have shape ({len(waypoints)},), got {np.shape(yaws)}."
+        )
+    segments = scene.config.rope.segments
+    if not 0 < grasp_index <= segments:
+        raise ValueError(f"Expected `grasp_index` in [1, {segments}], got {grasp_index}.")
     run = Run.start(scene, nodes, root_pose, fixtures, on_tick)
     if yaws is None:
         start = run.nodes()
@@ -326,13 +335,7 @@ def execute(
 def _checked_motion(motion: Motion, start: np.ndarray) -> Motion:
     """`motion` with finite (T, 3) waypoints (planar ones at the height of the rope's root)
     and (T,) yaws; ValueError naming what is wrong."""
-    waypoints = np.asarray(motion.waypoints, dtype=float)
-    if waypoints.ndim != 2 or waypoints.shape[1] not in (2, 3) or len(waypoints) < 1:
-        raise ValueError(
-            f"Expected `waypoints` to have shape (T, 2) or (T, 3), got {waypoints.shape}."
-        )
-    if not np.all(np.isfinite(waypoints)):
-        raise ValueError("Expected `waypoints` to contain only finite values.")
+    waypoints = _checked_waypoints(motion.waypoints)
     yaws = np.asarray(motion.yaws, dtype=float)
     if yaws.shape != (len(waypoints),) or not np.all(np.isfinite(yaws)):
         raise ValueError(
@@ -344,7 +347,8 @@ def _checked_motion(motion: Motion, start: np.ndarray) -> Motion:
     return Motion(motion.arm, waypoints, yaws)
 
 
-def _checked_waypoints(waypoints, yaws, grasp_index: int, segments: int) -> np.ndarray:
+def _checked_waypoints(waypoints) -> np.ndarray:
+    """`waypoints` as a finite (T, 2) or (T, 3) float array; ValueError naming what is wrong."""
     waypoints = np.asarray(waypoints, dtype=float)
     if waypoints.ndim != 2 or waypoints.shape[1] not in (2, 3) or len(waypoints) < 1:
         raise ValueError(
@@ -352,12 +356,6 @@ def _checked_waypoints(waypoints, yaws, grasp_index: int, segments: int) -> np.n
         )
     if not np.all(np.isfinite(waypoints)):
         raise ValueError("Expected `waypoints` to contain only finite values.")
-    if yaws is not None and np.shape(yaws) != (len(waypoints),):
-        raise ValueError(
-            f"Expected `yaws` to have shape ({len(waypoints)},), got {np.shape(yaws)}."
-        )
-    if not 0 < grasp_index <= segments:
-        raise ValueError(f"Expected `grasp_index` in [1, {segments}], got {grasp_index}.")
     return waypoints
 
 
