@@ -34,7 +34,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from tsmrpm_bench.tasks import TASKS, identity
+from tsmrpm_bench.tasks import TASKS, identity, trial_columns
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -150,9 +150,7 @@ def _foreign(row: dict, config: BenchConfig, fingerprint: str) -> str:
         expected = identity(config.trial(trial_id))
     except (KeyError, TypeError, ValueError):
         return f"trial {row.get('trial_id')!r} is not a trial of this config"
-    task = TASKS.get(config.task)
-    named = [*task.state_columns, *task.observation_model.columns]
-    for column in [*(c.name for c in named), "setting"]:
+    for column in trial_columns(TASKS.get(config.task)):
         if column in row and str(expected[column]) != row[column]:
             ours = expected[column]
             return f"trial {trial_id}'s {column} is {row[column]!r}, this config's {ours!r}"

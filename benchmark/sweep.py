@@ -33,7 +33,7 @@ from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import load_or_record
 from tsmrpm_bench.records import Row, Status
 from tsmrpm_bench.run_folder import DEMOS, ROWS, RUN, STATES, TRIALS, logged_rows
-from tsmrpm_bench.tasks import TASKS, columns_of, identity
+from tsmrpm_bench.tasks import TASKS, columns_of, identity, trial_columns
 from tsmrpm_bench.trial import TrialRunner
 from tsmrpm_bench.workers import exit_with_parent
 
@@ -59,13 +59,7 @@ def write_states(config: BenchConfig, trial_ids: Iterable[int], out: Path) -> Pa
     """`OUT/states.csv`: trial_id, the state's columns and the settings of every trial."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / STATES
-    task = TASKS.get(config.task)
-    columns = [
-        "trial_id",
-        *(c.name for c in task.state_columns),
-        *(c.name for c in task.observation_model.columns),
-        "setting",
-    ]
+    columns = ["trial_id", *trial_columns(TASKS.get(config.task))]
     with path.open("w", newline="") as file:
         writer = csv.writer(file)
         writer.writerow(columns)

@@ -73,6 +73,13 @@ def columns_of(task: Task) -> tuple[Column, ...]:
     return row_columns(task.state_columns, task.observation_model.columns, task.scores)
 
 
+def trial_columns(task: Task) -> list[str]:
+    """The columns that say which trial a row is of, beside its id: the state's, the
+    observation's settings and the swept settings."""
+    named = (*task.state_columns, *task.observation_model.columns)
+    return [*(column.name for column in named), "setting"]
+
+
 def identity(trial: Trial) -> dict:
     """The cells that identify a trial's rows: its id, task, state, observation settings,
     swept settings and the config's fingerprint."""
