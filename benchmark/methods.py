@@ -135,8 +135,9 @@ def make_plans(
 
 def method_label(method: str) -> str:
     """The label of the registered method `method` (its name where none is registered)."""
-    known = METHODS.items.get(method)
-    return getattr(known, "label", method) if known is not None else method
+    if method not in METHODS.names():  # names() loads the entry points' methods first
+        return method
+    return getattr(METHODS.get(method), "label", method)
 
 
 def _root_pairs(anchored: bool) -> tuple[tuple[int, int], ...]:

@@ -101,14 +101,17 @@ def load_trials(out: Path, partial: bool = False) -> pd.DataFrame:
         raise ReportError(str(error)) from None
     if trials.empty:
         raise ReportError(f"{path} holds no trials.")
-    tasks = sorted(set(trials["task"])) if "task" in trials else []
+    missing = [c for c in REPORTED_COLUMNS if c not in trials]
+    if missing:
+        raise ReportError(f"{path} lacks the columns {', '.join(missing)}: not a run's trials")
+    tasks = sorted(set(trials["task"]))
     if len(tasks) > 1:
         raise ReportError(
             f"{path} holds rows of the tasks {', '.join(tasks)}; a report is of one run, of "
             "one task: report each run from its own folder"
         )
     summarised = [c.name for c in _summarised(_task(tasks[0])) if c.name not in OPTIONAL_COLUMNS]
-    missing = [c for c in (*REPORTED_COLUMNS, *summarised) if c not in trials]
+    missing = [c for c in summarised if c not in trials]
     if missing:
         raise ReportError(f"{path} lacks the columns {', '.join(missing)}: not a run's trials")
     trials = trials.drop_duplicates(["trial_id", "method"], keep="last")
