@@ -126,7 +126,7 @@ class Arm:
         # Only this moves a kinematic arm (a physics step leaves its joints where they are),
         # so the joints and the TCP are remembered here, the TCP once it is asked for.
         self._joints = np.array(joints, dtype=float)
-        self._tcp = None
+        self._tcp: np.ndarray | None = None
         p.resetJointStatesMultiDof(
             self.body,
             self.joints,

@@ -26,9 +26,9 @@ def urdf_colors(path: str) -> tuple[tuple[str, tuple[float, ...]], ...]:
     a colour are left out). Read once per process."""
     root = ElementTree.parse(path).getroot()
     named = {
-        material.get("name"): _rgba(material)
+        material.get("name"): rgba
         for material in root.findall("material")
-        if material.find("color") is not None
+        if (rgba := _rgba(material)) is not None
     }
     colors = []
     for link in root.findall("link"):
@@ -36,10 +36,9 @@ def urdf_colors(path: str) -> tuple[tuple[str, tuple[float, ...]], ...]:
             material = visual.find("material")
             if material is None:
                 continue
-            rgba = _rgba(material) if material.find("color") is not None else None
-            rgba = rgba or named.get(material.get("name"))
+            rgba = _rgba(material) or named.get(material.get("name"))
             if rgba is not None:
-                colors.append((link.get("name"), rgba))
+                colors.append((link.attrib["name"], rgba))
     return tuple(colors)
 
 
@@ -62,5 +61,9 @@ def color_body(client: int, body: int, links: Sequence[int], rgba: Sequence[floa
         p.changeVisualShape(body, link, rgbaColor=list(rgba), physicsClientId=client)
 
 
-def _rgba(material: ElementTree.Element) -> tuple[float, ...]:
-    return tuple(float(value) for value in material.find("color").get("rgba").split())
+def _rgba(material: ElementTree.Element) -> tuple[float, ...] | None:
+    """The rgba of the material's <color>; None where it has none."""
+    color = material.find("color")
+    if color is None:
+        return None
+    return tuple(float(value) for value in color.attrib["rgba"].split())

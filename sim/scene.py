@@ -10,6 +10,8 @@ one (tested). A world whose rope went non-finite is loaded again.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pybullet as p
 from tsmrpm_bench.assets import table_urdf
@@ -20,18 +22,26 @@ from tsmrpm_bench.sim.records import Cylinder, root_frame
 from tsmrpm_bench.sim.rope import Rope
 
 
+@dataclass(frozen=True)
+class _World:
+    """What a load puts in the client and every trial uses."""
+
+    root_arm: Arm
+    free_arm: Arm
+    rope: Rope
+
+
 class Scene:
     """One PyBullet client (DIRECT by default) and what is in it.
 
-    Use as a context manager, or call :meth:`close`.
+    Use as a context manager, or call :meth:`close`. The arms and the rope are there once
+    :meth:`build` has loaded the world.
     """
 
     def __init__(self, config: SimConfig = SimConfig(), gui: bool = False):
         self.config = config
         self.client = p.connect(p.GUI if gui else p.DIRECT)
-        self.rope: Rope | None = None
-        self.root_arm: Arm | None = None
-        self.free_arm: Arm | None = None
+        self._world: _World | None = None
         self.fixtures: list[int] = []
         self._standing: tuple[Cylinder, ...] = ()  # what the bodies in `fixtures` stand for
 
@@ -40,6 +50,23 @@ class Scene:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    @property
+    def rope(self) -> Rope:
+        return self._loaded().rope
+
+    @property
+    def root_arm(self) -> Arm:
+        return self._loaded().root_arm
+
+    @property
+    def free_arm(self) -> Arm:
+        return self._loaded().free_arm
+
+    def _loaded(self) -> _World:
+        if self._world is None:
+            raise RuntimeError("Expected the scene built: `build` loads the arms and the rope.")
+        return self._world
 
     def close(self) -> None:
         if self.client >= 0:
@@ -57,8 +84,8 @@ class Scene:
         client, config = self.client, self.config
         # A rope that went non-finite leaves the world changed even once a new rope is placed
         # (measured: the next trial's rows differ); only a reload clears that.
-        if self.rope is None or not np.isfinite(self.rope.nodes()).all():
-            self._load()
+        if self._world is None or not np.isfinite(self._world.rope.nodes()).all():
+            self._world = self._load()
         for index in reversed(range(p.getNumConstraints(physicsClientId=client))):
             constraint = p.getConstraintUniqueId(index, physicsClientId=client)
             p.removeConstraint(constraint, physicsClientId=client)  # the last trial's grasps
@@ -74,7 +101,7 @@ class Scene:
             self._standing = fixtures
         self.rope.place(nodes)
 
-    def _load(self) -> None:
+    def _load(self) -> _World:
         """The world's settings and what every trial has: the table, the two arms, the rope."""
         client, config = self.client, self.config
         p.resetSimulation(physicsClientId=client)
@@ -88,9 +115,9 @@ class Scene:
         p.setGravity(0, 0, -9.81, physicsClientId=client)
         # The table collides as a plane and is drawn by its own visual box (assets/table).
         p.loadURDF(table_urdf(), useFixedBase=True, physicsClientId=client)
-        self.root_arm, self.free_arm = Arm(client, (0.0, 0.0, 0.0)), Arm(client, (0.0, 0.0, 0.0))
+        root_arm, free_arm = Arm(client, (0.0, 0.0, 0.0)), Arm(client, (0.0, 0.0, 0.0))
         self.fixtures, self._standing = [], ()
-        self.rope = Rope.create(client, config.rope)
+        return _World(root_arm, free_arm, Rope.create(client, config.rope))
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.client)
