@@ -147,7 +147,9 @@ class BenchConfig:
         prefix = f"methods.{name}."
         own.update({k.removeprefix(prefix): v for k, v in (values or {}).items()
                     if k.startswith(prefix)})  # fmt: skip
-        method = METHODS.get(name)
+        method: object = METHODS.get(name)
+        if not dataclasses.is_dataclass(method) or isinstance(method, type):
+            raise TypeError(f"Expected the method {name!r} to be a dataclass, got {method!r}.")
         if "rpm" in {f.name for f in dataclasses.fields(method)}:
             own["rpm"] = registration or self.registration
         return dataclasses.replace(method, **own) if own else method
@@ -320,7 +322,7 @@ _UNSET_METHOD_FIELDS = ("name", "rpm")
 def _methods(tables: dict, methods, source: str, sweep: list) -> tuple:
     """The [methods.NAME] tables: each method's own settings (scalars; a list of several
     values is swept, as "methods.NAME.key"), checked against the method's fields."""
-    settings = []
+    settings: list[tuple[str, tuple[tuple[str, Any], ...]]] = []
     for name, table in tables.items():
         section = f"methods.{name}"
         if name not in methods:
@@ -330,7 +332,7 @@ def _methods(tables: dict, methods, source: str, sweep: list) -> tuple:
             )
         if not isinstance(table, dict):
             raise ConfigError(f"{source}: [{section}] must be a table")
-        method = METHODS.get(name)
+        method: object = METHODS.get(name)  # a dataclass, whose fields are its parameters
         if not dataclasses.is_dataclass(method):
             raise ConfigError(f"{source}: [{section}]: the method {name!r} has no fields to set")
         settable = {f.name for f in dataclasses.fields(method)} - set(_UNSET_METHOD_FIELDS)
@@ -380,7 +382,9 @@ def _check_keys(data: dict, source: str) -> None:
         if not isinstance(values, dict):
             raise ConfigError(f"{source}: [{section}] must be a table")
         known = _SECTIONS[section]
-        for key in values if known is not None else ():
+        if known is None:
+            continue
+        for key in values:
             if key not in known:
                 raise ConfigError(f"{source}: unknown key '{key}' in [{section}]")
 
@@ -498,7 +502,7 @@ def _grid(table: dict, source: str, rope_length_m: float) -> StateGrid:
     return grid
 
 
-_DEFAULT_AXES = {f.name: f.default for f in dataclasses.fields(StateGrid)}
+_DEFAULT_AXES: dict[str, tuple[float, ...]] = dataclasses.asdict(StateGrid())
 _AXIS_BOUNDS = {
     "p0_x_m": lambda _: (-WORKSPACE_HALF_WIDTH_M, WORKSPACE_HALF_WIDTH_M),
     "p0_y_m": lambda _: (-WORKSPACE_HALF_WIDTH_M, WORKSPACE_HALF_WIDTH_M),

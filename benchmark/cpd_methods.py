@@ -81,6 +81,7 @@ class Cpd:
             config=self.config,
             registration=registration,
         )
+        assert transfer.rotations is not None  # rotations in, rotations out
         return warped_plan(demo_step, observation, transfer.positions, transfer.rotations)
 
 

@@ -58,7 +58,7 @@ def load_or_record(folder: Path, task: str, frames: int, config: SimConfig) -> D
     recorded and saved otherwise. A saved one with other settings is an error."""
     path = Path(folder) / f"{task}.npz"
     owner = TASKS.get(task)
-    task_settings = asdict(owner) if is_dataclass(owner) else repr(owner)  # type: ignore[arg-type]
+    task_settings = asdict(owner) if is_dataclass(owner) else repr(owner)
     settings = {"task": task, "task_settings": task_settings, "frames": frames}
     settings["simulation"] = asdict(config)
     settings = json.loads(json.dumps(settings))

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 from tsmrpm_bench.records import Column
@@ -72,7 +74,7 @@ def straightening_demo(frames: int = 6) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class StateGrid:
+class StateGrid(Sequence[RopeState]):
     """A Cartesian grid of rope states; trial_id enumerates it with x slowest, theta_c fastest."""
 
     p0_x_m: tuple[float, ...] = (-0.20, -0.10, 0.0, 0.10, 0.20)
@@ -84,7 +86,17 @@ class StateGrid:
     def __len__(self) -> int:
         return math.prod(len(axis) for axis in self._axes())
 
-    def __getitem__(self, index: int) -> RopeState:
+    @overload
+    def __getitem__(self, index: int) -> RopeState: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> list[RopeState]: ...
+
+    def __getitem__(self, index: int | slice) -> RopeState | list[RopeState]:
+        if isinstance(index, slice):
+            return [self.state(trial_id) for trial_id in range(len(self))[index]]
+        if not 0 <= index < len(self):
+            raise IndexError(f"Expected a state index in [0, {len(self)}), got {index}.")
         return self.state(index)
 
     def _axes(self):

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 from tsmrpm_bench.plugins import Registry
@@ -49,39 +49,56 @@ class RegistrationRequest:
         )
 
 
+# What a method's request registers: a tsmrpm.Registration for the RPM methods.
+RegistrationT = TypeVar("RegistrationT")
+RegistrationT_co = TypeVar("RegistrationT_co", covariant=True)
+
+
+class Request(Protocol[RegistrationT_co]):
+    """A shared registration: a frozen (hashable) object; equal requests are one registration."""
+
+    def register(self, step: DemoStep, observation: Observation) -> RegistrationT_co:
+        """Register the demonstration's `step` onto `observation`."""
+
+
 @runtime_checkable
-class Method(Protocol):
-    """The protocol of a transfer method."""
+class Method(Protocol[RegistrationT]):
+    """The protocol of a transfer method; `RegistrationT` is what its request registers."""
 
-    name: str
-    label: str
+    @property
+    def name(self) -> str: ...
 
-    def registration(self) -> RegistrationRequest | None:
+    @property
+    def label(self) -> str: ...
+
+    def registration(self) -> Request[RegistrationT] | None:
         """The shared registration this method plans from (any frozen object with
-        ``register(step, observation)``), or None."""
+        ``register(step, observation)``, a :class:`Request`), or None."""
 
     def plan(
         self,
         demonstration: Demonstration,
         step: int,
         observation: Observation,
-        registration: Registration | None,
+        registration: RegistrationT | None,
     ) -> Plan:
         """The plan of the demonstration's `step` for `observation`; `registration` is the
         result of the request for that step."""
 
 
-METHODS: Registry[Method] = Registry("method")
+METHODS: Registry[Method[Any]] = Registry("method")
+MethodT = TypeVar("MethodT", bound=Method[Any])
 
 
-def register_method(method: Method) -> Method:
+def register_method(method: MethodT) -> MethodT:
     """Make `method` available by its name (to configs, `show` and the report)."""
     if not isinstance(method, Method):
         raise TypeError(
             "Expected a method with `name`, `label`, `registration` and `plan`, got "
             f"{type(method)!r}."
         )
-    return METHODS.register(method)
+    METHODS.register(method)
+    return method
 
 
 @dataclass(frozen=True)
@@ -95,14 +112,14 @@ class PlannedMethod:
 
 
 def make_plans(
-    methods: tuple[Method, ...],
+    methods: tuple[Method[Any], ...],
     demonstration: Demonstration,
     step: int,
     observation: Observation,
 ) -> dict[str, PlannedMethod]:
     """Plan `step` with every method; a method that fails gets its error, and the others
     still plan. Methods with equal requests share one registration."""
-    shared: dict[object, tuple[Registration | None, float, Exception | None]] = {}
+    shared: dict[Request[Any], tuple[Any, float, Exception | None]] = {}
     planned = {}
     for method in methods:
         name = method.name
@@ -207,9 +224,17 @@ class TpsRpm:
     def registration(self) -> RegistrationRequest:
         return RegistrationRequest(self.rpm, _root_pairs(self.anchored))
 
-    def plan(self, demonstration, step, observation, registration) -> Plan:
+    def plan(
+        self,
+        demonstration: Demonstration,
+        step: int,
+        observation: Observation,
+        registration: Registration | None,
+    ) -> Plan:
+        assert registration is not None  # `registration` always requests one
         demo_step = demonstration.steps[step]
         warped = warp_poses(registration, demo_step.tcp_positions[0], demo_step.tcp_rotations[0])
+        assert warped.rotations is not None  # rotations in, rotations out
         return warped_plan(demo_step, observation, warped.positions, warped.rotations)
 
 
@@ -242,7 +267,13 @@ class TsmRpm:
             return None  # the tangent variant registers the tangent graphs itself
         return RegistrationRequest(self.rpm, _root_pairs(self.anchored))
 
-    def plan(self, demonstration, step, observation, registration) -> Plan:
+    def plan(
+        self,
+        demonstration: Demonstration,
+        step: int,
+        observation: Observation,
+        registration: Registration | None,
+    ) -> Plan:
         demo_step = demonstration.steps[step]
         # The tangent graphs share the arc-length axis: one rotation start (Eq. 10).
         tangent = self.variant != "cartesian"

@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 from tsmrpm_bench.sim.config import SimConfig
@@ -138,6 +138,23 @@ class Observed:
     observation: Observation
     node_indices: np.ndarray
     nodes: np.ndarray
+
+
+class ObservationModel(Protocol):
+    """The protocol of an observation model (:class:`NodeObservation` is the default): a
+    frozen dataclass whose fields are its settings (the config's ``[observation]``)."""
+
+    __dataclass_fields__: ClassVar[dict[str, Any]]
+    columns: ClassVar[tuple[Column, ...]]  # its settings' columns, in every row
+
+    def observe(
+        self,
+        nodes: np.ndarray,
+        rng: np.random.Generator,
+        rope_length_m: float,
+        root_pose: tuple[float, float, float],
+    ) -> Observed:
+        """Observe the rope lying at `nodes` (N + 1, D); the root is seen exactly."""
 
 
 @dataclass(frozen=True)
@@ -321,6 +338,7 @@ class Demonstration:
         temporary = path.with_suffix(".tmp.npz")
         np.savez(
             temporary,
+            allow_pickle=False,  # plain arrays, as `load` reads them
             task=self.task,
             steps=json.dumps(layout),
             settings=json.dumps(settings, sort_keys=True),

@@ -27,6 +27,7 @@ from tsmrpm_bench.plugins import Registry
 from tsmrpm_bench.records import (
     Column,
     NodeObservation,
+    ObservationModel,
     Scores,
     Status,
     Trial,
@@ -44,11 +45,24 @@ from tsmrpm import RPMConfig, shape_distortion
 class Task(Protocol):
     """The protocol of a task (:class:`RopeTask` gives the defaults)."""
 
-    name: str
-    training_state: Any
-    observation_model: type
-    state_columns: tuple[Column, ...]
-    scores: tuple[Column, ...]
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def training_state(self) -> Any:
+        """The rope the teacher demonstrates on (a state as `states` gives them)."""
+
+    @property
+    def observation_model(self) -> type[ObservationModel]:
+        """The observation model, whose settings are the config's ``[observation]``."""
+
+    @property
+    def state_columns(self) -> tuple[Column, ...]:
+        """The columns that name a test state."""
+
+    @property
+    def scores(self) -> tuple[Column, ...]:
+        """Its typed score columns, summarised by the report."""
 
     def states(self, grid: StateGrid, seed: int) -> Sequence[Any]:
         """The test states (each with `nodes(length_m, segments)` and `root_pose`), in
@@ -115,7 +129,7 @@ class SampledStates(Sequence):
     def __len__(self) -> int:
         return self.size
 
-    def __getitem__(self, index):  # type: ignore[override]
+    def __getitem__(self, index):
         if not 0 <= index < self.size:
             raise IndexError(f"Expected a state index in [0, {self.size}), got {index}.")
         return self.sample(np.random.default_rng([self.seed, index]))
@@ -126,7 +140,7 @@ class RopeTask:
     fixtures. A task subclasses it (as a frozen dataclass with `name` and `training_state`)
     and gives its `teacher`, `scores` and `score`."""
 
-    observation_model: ClassVar[type] = NodeObservation
+    observation_model: ClassVar[type[ObservationModel]] = NodeObservation
     state_columns: ClassVar[tuple[Column, ...]] = ROPE_STATE_COLUMNS
     scores: ClassVar[tuple[Column, ...]] = ()
 
@@ -193,9 +207,6 @@ PAPER_SCORES = (
     Column("grasp_index", "int", "the rope node the free arm grasped (0 = root)"),
 )
 
-# The paper's algorithm as written: no affine regularisation, one rotation start.
-PLAIN_SETTINGS = {"affine_regularization": 0.0, "rotation_starts": 1}
-
 
 def planar_distortion(demonstrated: np.ndarray, final: np.ndarray, config: RPMConfig) -> float:
     """Shape distortion on the table: the objective of Eq. (1) registering the demonstrated
@@ -249,7 +260,9 @@ class PaperScores:
     ) -> float:
         """The paper's measure: `distortion` with the plain algorithm (Eq. 1, no affine
         regularisation, one start), the run's schedule otherwise kept."""
-        return self.distortion(demonstrated, final, replace(config, **PLAIN_SETTINGS))
+        # The paper's algorithm as written: no affine regularisation, one rotation start.
+        plain = replace(config, affine_regularization=0.0, rotation_starts=1)
+        return self.distortion(demonstrated, final, plain)
 
     def score(self, result: TrialResult) -> Scores:
         trial, plan, observed = result.trial, result.plans[0], result.observed[0]

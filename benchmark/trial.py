@@ -16,12 +16,14 @@ import time
 from collections.abc import Callable
 from contextlib import suppress
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from tsmrpm_bench.config import BenchConfig
-from tsmrpm_bench.methods import PlannedMethod, make_plans
+from tsmrpm_bench.methods import Method, PlannedMethod, make_plans
 from tsmrpm_bench.plugins import load_plugins
 from tsmrpm_bench.records import (
+    Column,
     Demonstration,
     Observed,
     Plan,
@@ -34,7 +36,7 @@ from tsmrpm_bench.records import (
 from tsmrpm_bench.sim.execute import Run
 from tsmrpm_bench.sim.records import Execution, Grasp, Step
 from tsmrpm_bench.sim.scene import Scene
-from tsmrpm_bench.tasks import TASKS, columns_of, identity
+from tsmrpm_bench.tasks import TASKS, Task, columns_of, identity
 
 
 def observe(trial: Trial, nodes: np.ndarray, step: int) -> Observed:
@@ -121,7 +123,18 @@ def run_trial(
 class _MethodTrial:
     """One method's trial of several steps in one scene."""
 
-    def __init__(self, trial, task, columns, base, method, demo, scene, nodes, on_tick):
+    def __init__(
+        self,
+        trial: Trial,
+        task: Task,
+        columns: tuple[Column, ...],
+        base: dict[str, Any],
+        method: Method[Any],
+        demo: Demonstration,
+        scene: Scene,
+        nodes: np.ndarray,
+        on_tick: Callable[[], None] | None,
+    ):
         self.trial, self.task, self.columns, self.base = trial, task, columns, base
         self.method, self.demo, self.scene, self.nodes = method, demo, scene, nodes
         self.on_tick = on_tick
@@ -139,6 +152,7 @@ class _MethodTrial:
             if index == 0 or getattr(self.method, "observes_once", False):
                 observed = first
             else:
+                assert run is not None  # the first step started it
                 observed = observe(self.trial, run.nodes()[:, : first.nodes.shape[1]], index)
             if index > 0:
                 planned = make_plans((self.method,), self.demo, index, observed.observation)[
@@ -147,6 +161,7 @@ class _MethodTrial:
             self.observed.append(observed)
             if planned.error is not None:
                 return self.failed(Status.ERROR, error_message(planned.error), run)
+            assert planned.plan is not None  # a method that did not fail planned
             self.registration_s += planned.registration_s
             step = self.resolve(planned.plan, observed)
             self.plans.append(step)
@@ -160,6 +175,7 @@ class _MethodTrial:
             ended = run.perform(step)
             if ended is not None:
                 break
+        assert run is not None  # a demonstration has a step
         return self.finish(ended or run.result())
 
     def resolve(self, plan: Plan, observed: Observed) -> Step:
