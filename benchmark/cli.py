@@ -9,6 +9,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import tsmrpm
 
@@ -262,14 +263,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {tsmrpm.__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
-    add_parser = commands.add_parser
 
-    def with_defaults(*args, **kwargs):
-        return add_parser(*args, formatter_class=argparse.ArgumentDefaultsHelpFormatter, **kwargs)
+    def add_command(name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        """A subcommand whose --help shows its defaults."""
+        return commands.add_parser(
+            name, formatter_class=argparse.ArgumentDefaultsHelpFormatter, **kwargs
+        )
 
-    commands.add_parser = with_defaults  # every subcommand's --help shows its defaults
-
-    run = commands.add_parser(
+    run = add_command(
         "run",
         help="the benchmark sweep: every state of a config, each method, simulated",
         description=(
@@ -320,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.set_defaults(handler=_run)
 
-    report = commands.add_parser(
+    report = add_command(
         "report",
         help="Table I, figures and report.md of a finished run",
         description=(
@@ -336,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     report.set_defaults(handler=_report)
 
-    show = commands.add_parser(
+    show = add_command(
         "show",
         help="replay one trial in the GUI, or headless into a GIF or a PNG strip",
         description="Run one trial of a config again and print its row.",
@@ -361,7 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     show.set_defaults(handler=_show)
 
-    compare = commands.add_parser(
+    compare = add_command(
         "compare",
         help="are two runs' rows identical apart from timing; Table I's differences",
         description=(
@@ -382,7 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     compare.set_defaults(handler=_compare)
 
-    quality = commands.add_parser(
+    quality = add_command(
         "registration-quality",
         help="rate of good registrations of the training rope over the paper's 7350 states",
         description=(
@@ -416,7 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     quality.set_defaults(handler=_registration_quality)
 
-    reach = commands.add_parser(
+    reach = add_command(
         "reachability",
         help="fraction of the plans' waypoints the free arm reaches with the gripper down",
         description=(
@@ -442,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     reach.set_defaults(handler=_reachability)
 
-    perf = commands.add_parser(
+    perf = add_command(
         "perf",
         help="the benchmark of record: registration and simulation costs (medians, ratios "
         "against baselines run in the same process)",

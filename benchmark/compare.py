@@ -104,7 +104,8 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
     common = sorted(rows_a.keys() & rows_b.keys())
     skipped = (*TIMING_COLUMNS, "config_id")
     compared = [c for c in columns_a if c in columns_b and c not in skipped]
-    differing, largest = [], {}
+    differing = []
+    largest: dict[str, float] = {}
     for key in common:
         for column in compared:
             a, b = rows_a[key].get(column, ""), rows_b[key].get(column, "")

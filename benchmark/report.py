@@ -19,6 +19,7 @@ import shutil
 import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 import pandas as pd
@@ -43,9 +44,19 @@ from tsmrpm_bench.tasks import PAPER_SCORES, TASKS, Task, columns_of
 
 from tsmrpm import RPMConfig
 
+
+class PaperFigures(TypedDict):
+    """A method's row of the paper's Table I: (mean, std) of the registration time (s) and of
+    the distortion (m^2), and the count of overstretched trials."""
+
+    registration_s: tuple[float, float]
+    distortion: tuple[float, float]
+    overstretched: int
+
+
 # Table I of the paper: 7350 trials per method. Its distortion is the objective of Eq. (1)
 # with the plain algorithm, so it sits beside our `paper_distortion_m2`.
-PAPER_TABLE = {
+PAPER_TABLE: dict[str, PaperFigures] = {
     "tps-rpm": {
         "registration_s": (0.2735, 0.0093),
         "distortion": (2.915e-5, 1.955e-5),
@@ -466,7 +477,7 @@ def unfinished_message(out: Path, info: dict) -> str:
 def _resume(command: list[str], out: Path) -> str:
     """The run's own command line (run.json's) with --resume, writing into `out` (where the
     folder is now, should it have been moved)."""
-    words = []
+    words: list[str] = []
     for word in command:
         if words and words[-1] == "--out":
             word = str(out)

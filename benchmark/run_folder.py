@@ -295,7 +295,8 @@ def compiled_for() -> str:
     import numba
     from llvmlite import binding
 
-    return numba.config.CPU_NAME or binding.get_host_cpu_name()
+    # numba.config sets its attributes from the environment at import: mypy cannot see them.
+    return numba.config.CPU_NAME or binding.get_host_cpu_name()  # type: ignore[attr-defined]
 
 
 def git_commit() -> str:

@@ -17,6 +17,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import load_or_record
+from tsmrpm_bench.records import Demonstration
 from tsmrpm_bench.sim.render import VIEWS, root_view_target, snapshot
 from tsmrpm_bench.sim.scene import Scene
 from tsmrpm_bench.trial import TrialOutcome, replay
@@ -84,7 +85,15 @@ def show(
     return results
 
 
-def _replay_rendered(config, demo, trial_id, method, gui, render, view):
+def _replay_rendered(
+    config: BenchConfig,
+    demo: Demonstration,
+    trial_id: int,
+    method: str,
+    gui: bool,
+    render: bool,
+    view: str,
+) -> tuple[TrialOutcome, list[Frame]]:
     frames: list[Frame] = []
     ticks = [0]
     step_s = config.simulation.time_step_s

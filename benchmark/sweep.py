@@ -237,7 +237,16 @@ def _sweep(
     return info
 
 
-def _run_all(todo, config, runner, workers, executor_factory, worker_lost, log, progress):
+def _run_all(
+    todo: list[int],
+    config: BenchConfig,
+    runner: Callable[[int], list[Row]],
+    workers: int,
+    executor_factory: Callable[[int], Executor],
+    worker_lost: Callable[[BaseException], bool],
+    log: RowLog,
+    progress: Callable[[int, int], None] | None,
+) -> None:
     total, finished = len(todo), 0
 
     def record(rows: list[Row]) -> None:

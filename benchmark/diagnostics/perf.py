@@ -97,7 +97,7 @@ def _ropes(dim: int, points: int, states: int) -> tuple[np.ndarray, list[np.ndar
 def _interleaved_ms(calls: dict, targets: list[np.ndarray], repeats: int) -> dict:
     """Median milliseconds of each call(target) over the targets and `repeats` rounds, the
     calls taking turns on each target so that a slow spell of the machine hits all alike."""
-    samples = {name: [] for name in calls}
+    samples: dict[str, list[float]] = {name: [] for name in calls}
     for target in targets:
         for _ in range(repeats):
             for name, call in calls.items():
@@ -154,7 +154,7 @@ def many_throughput(plans: int = 60, workers: int | None = None) -> dict:
     train, tests = _ropes(2, 21, plans)
     distortion_tests = tests + tests[::-1]
     tps_rpm_many(train, tests[:2], DEFAULT, workers=workers)
-    figures = {"workers": workers}
+    figures: dict[str, float] = {"workers": workers}
     for label, count in (("serial", 1), ("parallel", workers)):
         started = time.perf_counter()
         tps_rpm_many(train, tests, DEFAULT, workers=count)

@@ -24,7 +24,7 @@ from tsmrpm import CPDConfig, RPMConfig, cpd, tps_rpm
 
 # name -> (settings, known correspondences); "plain" is the paper's algorithm as written,
 # "cpd" non-rigid CPD with its defaults (which takes no known correspondences).
-VARIANTS = {
+VARIANTS: dict[str, tuple[RPMConfig | CPDConfig, list[tuple[int, int]] | None]] = {
     "default": (RPMConfig(), None),
     "root-anchored": (RPMConfig(), [(0, 0)]),
     "plain": (RPMConfig(affine_regularization=0.0, rotation_starts=1), None),
@@ -47,15 +47,15 @@ def evaluate_state(grid: StateGrid, trial_id: int, variant: str) -> dict:
     config, fixed_pairs = VARIANTS[variant]
     started = time.perf_counter()
     if isinstance(config, CPDConfig):
-        registration = cpd(TRAINING_STATE.nodes(), state.nodes(), config)
+        correspondence = cpd(TRAINING_STATE.nodes(), state.nodes(), config).correspondence
         objective = float("nan")
     else:
         registration = tps_rpm(
             TRAINING_STATE.nodes(), state.nodes(), config, fixed_pairs=fixed_pairs
         )
-        objective = registration.objective
+        correspondence, objective = registration.correspondence, registration.objective
     elapsed = time.perf_counter() - started
-    ends_right, no_fold = ends_and_order(registration.correspondence)
+    ends_right, no_fold = ends_and_order(correspondence)
     return {
         "trial_id": trial_id,
         "variant": variant,

@@ -92,8 +92,8 @@ def against(old_checkout: Path, trials: str | None, stride: int) -> str:
     """Measure `old_checkout` (with its own .venv and configs/paper.toml) and this checkout
     side by side; the comparison."""
     here = Path(__file__).resolve().parents[2]
-    with tempfile.TemporaryDirectory() as folder:
-        folder = Path(folder)
+    with tempfile.TemporaryDirectory() as name:
+        folder = Path(name)
         selection = ["--stride", str(stride)] + (["--trials", trials] if trials else [])
         old = subprocess.Popen(
             [
