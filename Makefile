@@ -33,11 +33,12 @@ docs: install
 	$(BIN)/mkdocs build --strict --site-dir build/site
 	@echo "The site is in build/site (index.html); \`$(BIN)/mkdocs serve\` serves it live."
 
+# mypy follows `tsmrpm_bench` through the strict editable install.
 lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 
-# mypy follows `tsmrpm_bench` through the strict editable install; not yet clean (see docs).
 typecheck: install
 	$(BIN)/mypy
 
