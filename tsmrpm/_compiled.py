@@ -120,7 +120,7 @@ def _kernel(warped, y, temperature, outlier_distance, pairs, kernel):
 
 
 @njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
-def _sinkhorn(kernel, transposed, iterations, tol, rows, columns, mass_rows):
+def _sinkhorn(kernel, transposed, iterations, tol, capacity, rows, columns, mass_rows):
     """Alternating normalisation of the inlier rows and columns (the reference's loop and
     stopping rule); the scalings in `rows` (N + 1,) and `columns` (N' + 1,), whose outlier
     entries stay 1. `transposed` is `kernel` transposed, so that every sum runs over
@@ -139,7 +139,7 @@ def _sinkhorn(kernel, transposed, iterations, tol, rows, columns, mass_rows):
         for i in range(n):
             rows[i] = 1.0 / max(mass_rows[i], _TINY)
         for j in range(m):
-            columns[j] = 1.0 / max(_dot(transposed[j], rows), _TINY)
+            columns[j] = capacity[j] / max(_dot(transposed[j], rows), _TINY)
 
 
 @njit(cache=True, nogil=True)
@@ -339,12 +339,17 @@ def anneal(
     y,
     linears,
     translations,
+    warped_in,
+    weights_in,
+    first_step,
+    stop_step,
     temperatures,
     lambdas,
     inner_iterations,
     outlier_distance,
     sinkhorn_iterations,
     sinkhorn_tol,
+    capacity,
     affine_regularization,
     pairs,
     basis_shift,
@@ -356,9 +361,15 @@ def anneal(
     bending_root,
     design,
 ):
-    """Anneal every start; returns kernel weights (S, N, d), linear parts (S, d, d),
-    translations (S, d) of the fitted TPS (in the basis' normalised units), the warped source
-    (S, N, d) and the final correspondence (S, N + 1, N' + 1)."""
+    """Anneal every start through steps first_step .. stop_step - 1 of the schedule.
+
+    Each start's state on entry is its linear part `linears` (S, d, d), translation (S, d),
+    warped source `warped_in` (S, N, d) and kernel weights `weights_in` (S, N, d); at
+    first_step 0 the warped source is computed from the rigid start instead. Returns the state
+    after the last step (kernel weights, linear parts, translations, in the basis' normalised
+    units, and the warped source) and the correspondence (S, N + 1, N' + 1) at the temperature
+    of step stop_step (the last step's where stop_step is the schedule's end): the one step
+    stop_step starts from. A run split at any step gives the same numbers as one run."""
     starts, n, dim = linears.shape[0], x.shape[0], x.shape[1]
     m = y.shape[0]
     n_gamma = null_space.shape[1]
@@ -387,16 +398,17 @@ def anneal(
     for start in range(starts):
         linear = linears[start].copy()
         translation = translations[start].copy()
-        warped = np.empty((n, dim))
-        for i in range(n):
-            for c in range(dim):
-                value = 0.0
-                for a in range(dim):
-                    value += x[i, a] * linear[a, c]
-                warped[i, c] = value + translation[c]
-        kernel_weights = np.zeros((dim, n))
-        for step in range(n_steps + 1):
-            last = step == n_steps
+        warped = warped_in[start].copy()
+        if first_step == 0:
+            for i in range(n):
+                for c in range(dim):
+                    value = 0.0
+                    for a in range(dim):
+                        value += x[i, a] * linear[a, c]
+                    warped[i, c] = value + translation[c]
+        kernel_weights = np.ascontiguousarray(weights_in[start].T)
+        for step in range(first_step, stop_step + 1):
+            last = step == stop_step
             temperature = temperatures[min(step, n_steps - 1)]
             for _ in range(1 if last else inner_iterations):
                 _kernel(warped, y, temperature, outlier_distance, pairs, kernel)
@@ -404,7 +416,14 @@ def anneal(
                     for j in range(m + 1):
                         transposed[j, i] = kernel[i, j]
                 _sinkhorn(
-                    kernel, transposed, sinkhorn_iterations, sinkhorn_tol, rows, columns, mass_rows
+                    kernel,
+                    transposed,
+                    sinkhorn_iterations,
+                    sinkhorn_tol,
+                    capacity,
+                    rows,
+                    columns,
+                    mass_rows,
                 )
                 if last:
                     for i in range(n + 1):

@@ -74,6 +74,30 @@ class RPMConfig:
         k * 360 / rotation_starts degrees (about the normal of its best-fit plane in 3D) and
         moved onto the target's centroid, and the annealing is run from each; the registration
         with the lowest objective wins. 1 starts from the identity, as the paper.
+    start_pruning : tuple of (temperature, margin)
+        Stages at which losing starts stop: at the first step whose temperature is at or below
+        a stage's, every start whose Eq. (1) without its entropy term (data term plus lambda
+        times the bending energy) exceeds the lowest by more than `margin` (relative) is
+        dropped. The default drops starts more than 5% behind at T = 0.04 (step 4 of the
+        paper's 118) and keeps only the best at T = 0.0015 (step 49): on all 7350 grid states
+        it returns the registration of running every start to the end (within 3e-16), in half
+        the time. ``()`` runs every start through the whole schedule.
+    balance_cloud : bool
+        A target with more points than the source is taken as a cloud sampled along the
+        source's shape, as a camera sees a rope: each target point's column of M then sums (with
+        the outlier row) to the share of the source's mass that the length of rope it stands
+        for carries, instead of 1. Without it the assignment favours the cloud's denser parts
+        and leaves its ends, and the warped source slides along the cloud. False: every column
+        sums to 1, as before version 0.3.
+    density_bandwidth : float
+        Width of the Gaussian that counts a cloud point's neighbours for `balance_cloud`, in
+        units of the source's node spacing (the median distance to the nearest neighbour).
+    thin_cloud : float
+        A cloud (more points than the source) is annealed on farthest-point samples spaced by
+        this many node spacings, each the mean of the points nearest it and carrying their
+        mass; the last correspondence and the objective are then taken on the whole cloud.
+        0 anneals on the whole cloud (slower; the same within about 1 mm on the rope clouds
+        measured).
     normalize : bool
         False: T, lambda and outlier_distance are in the clouds' own units (metres for the
         paper's schedule). True: the clouds are first scaled so that the source's RMS radius is
@@ -107,6 +131,10 @@ class RPMConfig:
     sinkhorn_tol: float = 1e-3
     affine_regularization: float = 1.0
     rotation_starts: int = 4
+    start_pruning: tuple[tuple[float, float], ...] = ((0.04, 0.05), (0.0015, 0.0))
+    balance_cloud: bool = True
+    density_bandwidth: float = 1.0
+    thin_cloud: float = 0.25
     normalize: bool = False
     normalized_radius: float = 0.1
     backend: str = "auto"
@@ -114,8 +142,15 @@ class RPMConfig:
     def __post_init__(self):
         check_config_fields(
             self,
-            positive=("T0", "T_min", "outlier_distance", "sinkhorn_tol", "normalized_radius"),
-            non_negative=("lam0", "lam_min", "affine_regularization"),
+            positive=(
+                "T0",
+                "T_min",
+                "outlier_distance",
+                "sinkhorn_tol",
+                "normalized_radius",
+                "density_bandwidth",
+            ),
+            non_negative=("lam0", "lam_min", "affine_regularization", "thin_cloud"),
             integers={
                 "inner_iterations": (1, MAX_INNER_ITERATIONS),
                 "sinkhorn_iterations": (1, MAX_SINKHORN_ITERATIONS),
@@ -143,10 +178,23 @@ class RPMConfig:
                 "RPMConfig.affine_regularization times the largest lambda (lam0 or lam_min) "
                 f"must be at most {MAX_MAGNITUDE:g}, got {pull:.3g}."
             )
-        if not isinstance(self.normalize, bool):
-            raise ValueError(f"RPMConfig.normalize must be a bool, got {self.normalize!r}.")
+        object.__setattr__(self, "start_pruning", _checked_pruning(self.start_pruning))
+        for name in ("normalize", "balance_cloud"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"RPMConfig.{name} must be a bool, got {getattr(self, name)!r}.")
         if not isinstance(self.backend, str) or self.backend not in BACKENDS:
             raise ValueError(f"RPMConfig.backend must be one of {BACKENDS}, got {self.backend!r}.")
+
+    def pruning_steps(self) -> list[tuple[int, float]]:
+        """(step, margin) of each `start_pruning` stage: the first step whose temperature is at
+        or below the stage's, in order; stages past the schedule's end are left out."""
+        temperatures = self.schedule()[0]
+        stages: list[tuple[int, float]] = []
+        for temperature, margin in self.start_pruning:
+            step = int(np.searchsorted(-temperatures, -temperature))
+            if step < self.n_steps and (not stages or step > stages[-1][0]):
+                stages.append((step, margin))
+        return stages
 
     @property
     def n_steps(self) -> int:
@@ -157,6 +205,21 @@ class RPMConfig:
         """Temperatures and lambdas of every annealing step, each (n_steps,)."""
         powers = self.rate ** np.arange(self.n_steps)
         return self.T0 * powers, np.maximum(self.lam0 * powers, self.lam_min)
+
+
+def _checked_pruning(stages) -> tuple[tuple[float, float], ...]:
+    """`start_pruning` as a tuple of (temperature, margin) pairs, or ValueError."""
+    expected = "a sequence of (temperature > 0, margin >= 0) pairs"
+    try:
+        pairs = tuple((stage[0], stage[1]) for stage in stages if len(stage) == 2)
+        complete = len(pairs) == len(stages)
+    except (TypeError, IndexError, KeyError):
+        complete = False
+    if not complete or not all(
+        is_real_number(t) and is_real_number(m) and t > 0 and m >= 0 for t, m in pairs
+    ):
+        raise ValueError(f"RPMConfig.start_pruning must be {expected}, got {stages!r}.")
+    return tuple((float(t), float(m)) for t, m in pairs)
 
 
 @dataclass(frozen=True)
@@ -206,7 +269,8 @@ def tps_rpm(source, target, config: RPMConfig = RPMConfig(), fixed_pairs=None) -
     source : (N, n) array
         Points x_i, n = 2 or 3, N >= n + 1.
     target : (N', n) array
-        Points y_j, N' >= 1; N' may differ from N.
+        Points y_j, N' >= n + 1; N' may differ from N. A target with more points than the
+        source is a cloud (see `RPMConfig.balance_cloud` and `thin_cloud`).
     config : RPMConfig
         Annealing schedule and robustness settings.
     fixed_pairs : sequence of (i, j), optional
@@ -238,17 +302,26 @@ def tps_rpm(source, target, config: RPMConfig = RPMConfig(), fixed_pairs=None) -
             f"got {source.shape[0]}."
         )
     target = as_points(target, "target", dim=dim)
+    if target.shape[0] < dim + 1:
+        raise ValueError(
+            f"Expected `target` to have at least {dim + 1} points to carry a {dim}D TPS, got "
+            f"{target.shape[0]}: fewer would let every source point collapse onto them."
+        )
     pairs = _check_pairs(fixed_pairs, source.shape[0], target.shape[0])
 
     x, y, shift, scale = _normalised_clouds(source, target, config)
+    whole = _Target(y, _capacity(config, x, y, pairs), pairs)
+    annealed = whole
+    if whole.is_cloud(x) and config.thin_cloud > 0:
+        annealed = whole.thinned(config.thin_cloud * node_spacing(x))
 
-    best = None
-    candidates = _anneal(x, y, _rigid_starts(x, y, config.rotation_starts), config, pairs)
-    for start, candidate in enumerate(candidates):
+    starts = _rigid_starts(x, annealed.points, config.rotation_starts)
+    candidates = _anneal(x, annealed, starts, config, whole)
+    best_start, best = candidates[0]
+    for start, candidate in candidates[1:]:
         # Symmetric clouds tie up to rounding; the start with the smaller rotation keeps them.
-        if best is None or candidate.objective < best.objective - _TIE * abs(best.objective):
-            best = candidate
-            best_start = start
+        if candidate.objective < best.objective - _TIE * abs(best.objective):
+            best_start, best = start, candidate
     with np.errstate(over="ignore", invalid="ignore"):  # an overflow is raised by _finite
         registration = _to_caller_units(best, best_start, shift, scale, dim)
     return _finite(registration, x, y, scale)
@@ -383,37 +456,226 @@ class _Annealed:
     n_iter: int
 
 
+def node_spacing(points: np.ndarray) -> float:
+    """The median distance from a point to its nearest neighbour."""
+    squared = squared_distances(points, points)
+    np.fill_diagonal(squared, np.inf)
+    return float(np.sqrt(np.median(squared.min(axis=1))))
+
+
+def _capacity(config: RPMConfig, source: np.ndarray, target: np.ndarray, pairs: np.ndarray):
+    """What each target point's column of M sums to with the outlier row: 1, or for a cloud
+    with `balance_cloud` the source's mass per length of rope times the length the point
+    stands for, the inverse of its neighbours counted by a Gaussian of width w (a point on an
+    even stretch of density rho has about sqrt(2 pi) w rho of them)."""
+    if not (config.balance_cloud and len(target) > len(source)):
+        return 1.0
+    spacing = node_spacing(source)
+    width = config.density_bandwidth * spacing
+    neighbours = np.exp(-squared_distances(target, target) / (2 * width * width)).sum(axis=1)
+    capacity = np.minimum(1.0, np.sqrt(2 * np.pi) * width / (spacing * neighbours))
+    capacity[pairs[:, 1]] = 1.0  # a known correspondence carries its whole row
+    return capacity
+
+
+@dataclass(frozen=True)
+class _Target:
+    """The target the annealing matches: its points, each column's capacity (a number, or one
+    per point) and the known pairs into it."""
+
+    points: np.ndarray
+    capacity: float | np.ndarray
+    pairs: np.ndarray
+
+    def is_cloud(self, source: np.ndarray) -> bool:
+        return len(self.points) > len(source)
+
+    def thinned(self, radius: float) -> _Target:
+        """Farthest-point samples until every point lies within `radius` of one, each moved to
+        the mean of the points nearest it and carrying their capacity; the points of known
+        pairs are samples of their own, unmoved. Unchanged when no two points are that close."""
+        cloud, pairs = self.points, self.pairs
+        fixed = [int(j) for j in pairs[:, 1]]
+        first = fixed or [int(np.argmax(np.sum((cloud - cloud.mean(axis=0)) ** 2, axis=1)))]
+        samples = list(first)
+        nearest = squared_distances(cloud, cloud[samples]).min(axis=1)
+        while nearest.max() > radius * radius:
+            sample = int(np.argmax(nearest))
+            samples.append(sample)
+            nearest = np.minimum(nearest, squared_distances(cloud, cloud[[sample]])[:, 0])
+        if len(samples) == len(cloud):
+            return self
+        owner = np.argmin(squared_distances(cloud, cloud[samples]), axis=1)
+        owner[fixed] = np.arange(len(fixed))
+        counts = np.bincount(owner, minlength=len(samples))
+        means = (
+            np.stack(
+                [np.bincount(owner, cloud[:, a], len(samples)) for a in range(cloud.shape[1])],
+                axis=1,
+            )
+            / counts[:, None]
+        )
+        means[: len(fixed)] = cloud[fixed]
+        capacity = np.bincount(owner, np.broadcast_to(self.capacity, len(cloud)), len(samples))
+        capacity = np.minimum(1.0, capacity)
+        capacity[: len(fixed)] = 1.0
+        thinned_pairs = np.column_stack([pairs[:, 0], np.arange(len(fixed))]).astype(int)
+        return _Target(means, capacity, thinned_pairs.reshape(-1, 2))
+
+
 def _anneal(
-    x: np.ndarray, y: np.ndarray, initials: list[TPS], config: RPMConfig, pairs: np.ndarray
-) -> list[_Annealed]:
-    """Anneal from every initial transform. The starts run in lock-step (one batched
-    correspondence update per step), with the same result as running them one by one."""
-    basis = _basis_of(x)
-    if _use_compiled(config.backend):
-        return _anneal_compiled(x, y, initials, config, pairs, basis)
-    transforms = list(initials)
-    warped = np.stack([transform._values(x, "source") for transform in transforms])
+    x: np.ndarray, target: _Target, initials: list[TPS], config: RPMConfig, whole: _Target
+) -> list[tuple[int, _Annealed]]:
+    """Anneal from every initial transform onto `target`; (start index, result) for each start
+    that ran the whole schedule (see `RPMConfig.start_pruning`), with the last correspondence
+    and the objective taken on `whole`, the target before thinning."""
+    y = target.points
+    phases = _Phases(x, target, initials, config, _basis_of(x))
     temperatures, lambdas = config.schedule()
-    n_iter = 0
-    for temperature, lam in zip(temperatures, lambdas, strict=True):
-        for _ in range(config.inner_iterations):
-            matches = _soft_correspondence(warped, y, temperature, config, pairs)
-            for k, transform in enumerate(transforms):
-                targets, weights = _soft_targets(matches[k], warped[k], y)
-                transforms[k] = basis.fit(
-                    targets,
-                    lam,
-                    weights,
-                    config.affine_regularization * lam,
-                    nearest_rotation(transform.linear),
-                )
-                warped[k] = basis.at_source(transforms[k])
-            n_iter += 1
-    matches = _soft_correspondence(warped, y, temperatures[-1], config, pairs)
+    alive = list(range(len(initials)))
+    done = 0
+    for step, margin in config.pruning_steps():
+        if len(alive) == 1:
+            break
+        matches = phases.run(done, step)
+        done = step
+        # Eq. (1) without its entropy term, which is about the same for every start at a high
+        # temperature and would hide their differences.
+        fits = []
+        for k in range(len(alive)):
+            state = _objective(
+                phases.transform(k),
+                matches[k],
+                phases.warped[k],
+                y,
+                temperatures[step],
+                lambdas[step],
+                0,
+            )
+            fits.append(state.data_term + state.regularization * state.bending_energy)
+        # Starts that tie up to rounding (a symmetric cloud) all go on, to the final tie rule.
+        limit = min(fits) * (1.0 + margin + _TIE)
+        kept = [k for k, fit in enumerate(fits) if fit <= limit]
+        alive = [alive[k] for k in kept]
+        phases.keep(kept)
+    matches = phases.run(done, config.n_steps)
+    if whole is not target:
+        matches = _soft_correspondence(
+            phases.warped, whole.points, temperatures[-1], config, whole.pairs, whole.capacity
+        )
+    n_iter = config.n_steps * config.inner_iterations
     return [
-        _objective(transform, match, points, y, temperatures[-1], lambdas[-1], n_iter)
-        for transform, match, points in zip(transforms, matches, warped, strict=True)
+        (
+            start,
+            _objective(
+                phases.transform(k),
+                matches[k],
+                phases.warped[k],
+                whole.points,
+                temperatures[-1],
+                lambdas[-1],
+                n_iter,
+            ),
+        )
+        for k, start in enumerate(alive)
     ]
+
+
+class _Phases:
+    """The starts' annealing state, advanced through a range of steps at a time by the NumPy
+    reference (lock-step, one batched correspondence update per step) or the compiled kernel;
+    a run split at any step gives the same numbers as one run."""
+
+    def __init__(self, x, target: _Target, initials, config, basis):
+        self.x, self.config, self.basis = x, config, basis
+        self.y, self.capacity, self.pairs = target.points, target.capacity, target.pairs
+        self.compiled = _use_compiled(config.backend)
+        dim, n = x.shape[1], x.shape[0]
+        self.transforms = list(initials)
+        self.linears = np.stack([t.linear for t in initials]).astype(float)
+        self.translations = np.stack([t.translation for t in initials]).astype(float)
+        self.weights = np.zeros((len(initials), n, dim))
+        if self.compiled:
+            self.warped = np.zeros((len(initials), n, dim))  # computed by the kernel at step 0
+        else:
+            self.warped = np.stack([t._values(x, "source") for t in initials])
+
+    def keep(self, indices: list[int]) -> None:
+        self.transforms = [self.transforms[k] for k in indices]
+        self.linears, self.translations = self.linears[indices], self.translations[indices]
+        self.weights, self.warped = self.weights[indices], self.warped[indices]
+
+    def transform(self, k: int) -> TPS:
+        if not self.compiled:
+            return self.transforms[k]
+        norm = self.basis.normalisation
+        return TPS(
+            centers=(self.basis.source - norm.shift) / norm.scale,
+            weights=self.weights[k],
+            linear=self.linears[k],
+            translation=self.translations[k],
+            shift=norm.shift,
+            scale=norm.scale,
+        )
+
+    def run(self, first: int, stop: int) -> np.ndarray:
+        """Steps first .. stop - 1; returns the correspondence (S, N + 1, N' + 1) at the
+        temperature of step `stop` (the last step's at the schedule's end)."""
+        temperatures, lambdas = self.config.schedule()
+        final = temperatures[min(stop, len(temperatures) - 1)]
+        if self.compiled:
+            return self._run_compiled(first, stop, temperatures, lambdas)
+        config, basis, y = self.config, self.basis, self.y
+        for temperature, lam in zip(temperatures[first:stop], lambdas[first:stop], strict=True):
+            for _ in range(config.inner_iterations):
+                matches = _soft_correspondence(
+                    self.warped, y, temperature, config, self.pairs, self.capacity
+                )
+                for k, transform in enumerate(self.transforms):
+                    targets, weights = _soft_targets(matches[k], self.warped[k], y)
+                    self.transforms[k] = basis.fit(
+                        targets,
+                        lam,
+                        weights,
+                        config.affine_regularization * lam,
+                        nearest_rotation(transform.linear),
+                    )
+                    self.warped[k] = basis.at_source(self.transforms[k])
+        return _soft_correspondence(self.warped, y, final, config, self.pairs, self.capacity)
+
+    def _run_compiled(self, first, stop, temperatures, lambdas) -> np.ndarray:
+        config, basis, x = self.config, self.basis, self.x
+        norm = basis.normalisation
+        self.weights, self.linears, self.translations, self.warped, matches = (
+            compiled_kernels().anneal(
+                np.ascontiguousarray(x),
+                np.ascontiguousarray(self.y),
+                np.ascontiguousarray(self.linears),
+                np.ascontiguousarray(self.translations),
+                np.ascontiguousarray(self.warped),
+                np.ascontiguousarray(self.weights),
+                first,
+                stop,
+                temperatures,
+                lambdas,
+                config.inner_iterations,
+                float(config.outlier_distance),
+                config.sinkhorn_iterations,
+                float(config.sinkhorn_tol),
+                np.broadcast_to(np.asarray(self.capacity, dtype=float), len(self.y)).copy(),
+                float(config.affine_regularization),
+                np.ascontiguousarray(self.pairs, dtype=np.int64).reshape(-1, 2),
+                norm.shift,
+                float(norm.scale),
+                2 if x.shape[1] == 2 else 1,
+                (basis.source - norm.shift) / norm.scale,
+                basis.kernel_matrix,
+                np.ascontiguousarray(basis.null_space),
+                np.ascontiguousarray(basis.bending_root),
+                np.ascontiguousarray(basis.design),
+            )
+        )
+        return matches
 
 
 def _use_compiled(backend: str) -> bool:
@@ -460,59 +722,13 @@ def _basis_of(x: np.ndarray) -> TPSBasis:
     return _cached_basis(x.shape, x.tobytes())
 
 
-def _anneal_compiled(
-    x: np.ndarray,
+def _soft_correspondence(
+    warped: np.ndarray,
     y: np.ndarray,
-    initials: list[TPS],
+    temperature: float,
     config: RPMConfig,
     pairs: np.ndarray,
-    basis: TPSBasis,
-) -> list[_Annealed]:
-    """_anneal through the compiled kernel: the same steps, one call."""
-    temperatures, lambdas = config.schedule()
-    norm = basis.normalisation
-    u = (basis.source - norm.shift) / norm.scale
-    weights, linears, translations, warped, matches = compiled_kernels().anneal(
-        np.ascontiguousarray(x),
-        np.ascontiguousarray(y),
-        np.stack([t.linear for t in initials]).astype(float),
-        np.stack([t.translation for t in initials]).astype(float),
-        temperatures,
-        lambdas,
-        config.inner_iterations,
-        float(config.outlier_distance),
-        config.sinkhorn_iterations,
-        float(config.sinkhorn_tol),
-        float(config.affine_regularization),
-        np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2),
-        norm.shift,
-        float(norm.scale),
-        2 if x.shape[1] == 2 else 1,
-        u,
-        basis.kernel_matrix,
-        np.ascontiguousarray(basis.null_space),
-        np.ascontiguousarray(basis.bending_root),
-        np.ascontiguousarray(basis.design),
-    )
-    n_iter = len(temperatures) * config.inner_iterations
-    results = []
-    for k in range(len(initials)):
-        transform = TPS(
-            centers=u,
-            weights=weights[k],
-            linear=linears[k],
-            translation=translations[k],
-            shift=norm.shift,
-            scale=norm.scale,
-        )
-        results.append(
-            _objective(transform, matches[k], warped[k], y, temperatures[-1], lambdas[-1], n_iter)
-        )
-    return results
-
-
-def _soft_correspondence(
-    warped: np.ndarray, y: np.ndarray, temperature: float, config: RPMConfig, pairs: np.ndarray
+    capacity: float | np.ndarray = 1.0,
 ) -> np.ndarray:
     """Eq. (4) with the outlier row and column of Eq. (2), normalised by Sinkhorn iterations,
     for a stack of warped clouds (S, N, n).
@@ -562,9 +778,9 @@ def _soft_correspondence(
         mass = column_mass[:, :, 0]
         np.maximum(mass, _TINY, out=mass)
         if all_active:
-            np.divide(1.0, mass, out=columns)
+            np.divide(capacity, mass, out=columns)
         else:
-            columns[active] = 1.0 / mass[active]
+            columns[active] = capacity / mass[active]
     return row_scale[:, :, None] * kernel * column_scale[:, None, :]
 
 

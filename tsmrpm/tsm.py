@@ -201,7 +201,11 @@ def tsm_transfer(
     train_tangents = unit_tangents(train_frames, "train_frames")  # (T, N-1, n)
     test_tangents = unit_tangents(test_points, "test_points")  # (N'-1, n)
     lengths = np.linalg.norm(np.diff(test_points, axis=0), axis=1)
-    if rope_length is not None and not _is_rope(lengths, rope_length, rope_nodes):
+    if (
+        rope_nodes is not None
+        and rope_length is not None
+        and not _is_rope(lengths, rope_length, rope_nodes)
+    ):
         test_points = resample_curve(test_points, rope_nodes)
         test_tangents = unit_tangents(test_points, "test_points")
         lengths = np.full(rope_nodes - 1, rope_length / (rope_nodes - 1))

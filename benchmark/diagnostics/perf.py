@@ -3,8 +3,9 @@
 Each figure is the median of repeats, next to a baseline measured in the same process: a page
 of NumPy TPS-RPM (:mod:`baseline_rpm`) for registration, the rope and table alone for the
 simulation. :func:`run_perf` is the benchmark of record (`tsmrpm-bench perf`): the
-registration table for N = 21, 50, 100, 200 in 2D and 21 in 3D, the many-registration
-throughput, the first call in a fresh process and the simulation step costs, in perf.json.
+registration table (N = 21, 50, 100, 200 in 2D, 21 onto a 500-point cloud, 21 and 41 in 3D),
+the many-registration throughput, the first call in a fresh process and the simulation step
+costs, in perf.json.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import platform
 import subprocess
 import sys
 import time
-from dataclasses import replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,10 +30,41 @@ from tsmrpm import RPMConfig, tps_rpm, tps_rpm_many, tsm_transfer
 
 PLAIN = RPMConfig(affine_regularization=0.0, rotation_starts=1)
 DEFAULT = RPMConfig()
+# The default before start pruning and cloud balancing (version 0.2): every start runs the
+# whole schedule, every column sums to 1; it gives the 0.2 numbers bit for bit.
+EXHAUSTIVE = RPMConfig(start_pruning=(), balance_cloud=False, thin_cloud=0.0)
 # shape_distortion as the benchmark calls it: the run's settings with one rotation start.
 DISTORTION = RPMConfig(rotation_starts=1)
-# (dimension, points, grid states timed, states timed for the NumPy reference backend)
-SIZES = ((2, 21, 12, 4), (2, 50, 5, 2), (2, 100, 3, 1), (2, 200, 2, 1), (3, 21, 8, 3))
+CLOUD_NOISE_M = 0.0015
+
+
+@dataclass(frozen=True)
+class Case:
+    """A row of the registration table: `points` training nodes in `dim` dimensions onto
+    `states` grid ropes of as many nodes, or (`cloud` > 0) onto clouds of `cloud` points evenly
+    along them with 1.5 mm of noise; the NumPy reference is timed on `reference_states`."""
+
+    dim: int
+    points: int
+    states: int
+    reference_states: int
+    cloud: int = 0
+
+    @property
+    def label(self) -> str:
+        onto = f"{self.cloud}-point cloud" if self.cloud else f"{self.points}"
+        return f"{self.dim}D {self.points} onto {onto}"
+
+
+CASES = (
+    Case(2, 21, 12, 4),
+    Case(2, 21, 6, 1, cloud=500),
+    Case(2, 50, 5, 2),
+    Case(2, 100, 3, 1),
+    Case(2, 200, 2, 1),
+    Case(3, 21, 8, 3),
+    Case(3, 41, 4, 1),
+)
 SWEEP_PLANS, SWEEP_DISTORTIONS = 7350, 14700
 
 
@@ -105,45 +137,70 @@ def _interleaved_ms(calls: dict, targets: list[np.ndarray], repeats: int) -> dic
     return {name: 1e3 * float(np.median(times)) for name, times in samples.items()}
 
 
-def registration_table(sizes=SIZES, repeats: int = 3) -> list[dict]:
-    """One row per (dim, N): medians in milliseconds of the NumPy baseline, `tps_rpm` with the
-    default, plain and one-start (shape distortion) settings, the default on the NumPy
-    reference backend, and the ratios."""
+def _cloud_along(nodes: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """`count` points evenly along the polyline through `nodes`, with Gaussian noise."""
+    lengths = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
+    arc = np.linspace(0.0, cumulative[-1], count)
+    points = np.column_stack([np.interp(arc, cumulative, axis) for axis in nodes.T])
+    return points + rng.normal(0.0, CLOUD_NOISE_M, points.shape)
+
+
+def registration_table(cases=CASES, repeats: int = 3) -> list[dict]:
+    """One row per case: medians in milliseconds of the NumPy baseline, `tps_rpm` with the
+    default, exhaustive (0.2's default), plain and one-start (shape distortion) settings, the
+    default on the NumPy reference backend, and the ratios."""
     rows = []
-    for dim, points, states, reference_states in sizes:
-        train, tests = _ropes(dim, points, states)
+    for case in cases:
+        train, tests = _ropes(case.dim, case.points, case.states)
+        if case.cloud:
+            rng = np.random.default_rng(0)
+            tests = [_cloud_along(test, case.cloud, rng) for test in tests]
         tps_rpm(train, tests[0])  # compiled kernels loaded before the clock starts
         times = _interleaved_ms(
             {
                 "baseline": lambda t, s=train: baseline_tps_rpm(s, t),
                 "default": lambda t, s=train: tps_rpm(s, t, DEFAULT),
+                "exhaustive": lambda t, s=train: tps_rpm(s, t, EXHAUSTIVE),
                 "plain": lambda t, s=train: tps_rpm(s, t, PLAIN),
                 "distortion": lambda t, s=train: tps_rpm(s, t, DISTORTION),
             },
             tests,
             repeats,
         )
+        step = max(1, case.states // case.reference_states)
         reference = _interleaved_ms(
             {"reference": lambda t, s=train: tps_rpm(s, t, replace(DEFAULT, backend="numpy"))},
-            tests[:: max(1, states // reference_states)][:reference_states],
+            tests[::step][: case.reference_states],
             1,
         )["reference"]
         rows.append(
             {
-                "dim": dim,
-                "points": points,
-                "baseline_ms": times["baseline"],
-                "default_ms": times["default"],
-                "plain_ms": times["plain"],
-                "distortion_ms": times["distortion"],
+                "case": case.label,
+                "dim": case.dim,
+                "points": case.points,
+                "cloud": case.cloud,
+                **{f"{name}_ms": value for name, value in times.items()},
                 "reference_default_ms": reference,
                 "baseline_over_default": times["baseline"] / times["default"],
+                "exhaustive_over_default": times["exhaustive"] / times["default"],
                 "baseline_over_plain": times["baseline"] / times["plain"],
                 "baseline_over_distortion": times["baseline"] / times["distortion"],
                 "reference_over_default": reference / times["default"],
             }
         )
     return rows
+
+
+def cloud_cost(rows: list[dict]) -> dict:
+    """The default's time onto each cloud against its time onto as many nodes as it has."""
+    nodes = {(r["dim"], r["points"]): r["default_ms"] for r in rows if not r["cloud"]}
+    return {
+        f"{r['case']} over {r['points']} onto {r['points']}": r["default_ms"]
+        / nodes[(r["dim"], r["points"])]
+        for r in rows
+        if r["cloud"] and (r["dim"], r["points"]) in nodes
+    }
 
 
 def many_throughput(plans: int = 60, workers: int | None = None) -> dict:
@@ -195,15 +252,18 @@ def first_call_cost(runs: int = 2) -> dict:
     return {"import_s": imported, "first_call_s": first, "second_call_s": second}
 
 
-def run_perf(out_dir: Path, trials: int = 3, sizes=SIZES) -> dict:
+def run_perf(out_dir: Path, trials: int = 3, cases=CASES) -> dict:
     """The benchmark of record: every figure above, written to OUT_DIR/perf.json.
 
-    Returns the figures: "registration" (the table, one dict per row), "many", "first_call",
-    "simulation" and "context"; :func:`format_perf` prints them.
+    Returns the figures: "registration" (the table, one dict per row), "clouds" (each cloud
+    row's time against its nodes' row), "many", "first_call", "simulation" and "context";
+    :func:`format_perf` prints them.
     """
     started = time.perf_counter()
+    registration = _on_one_core(cases)
     figures = {
-        "registration": _on_one_core(sizes),
+        "registration": registration,
+        "clouds": cloud_cost(registration),
         "many": many_throughput(),
         "first_call": first_call_cost(),
         "simulation": simulation_step_cost(trials),
@@ -226,15 +286,15 @@ def run_perf(out_dir: Path, trials: int = 3, sizes=SIZES) -> dict:
 _ONE_THREAD = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
-def _on_one_core(sizes) -> list[dict]:
+def _on_one_core(cases) -> list[dict]:
     """registration_table in a fresh process whose BLAS runs one thread (the NumPy reference
     and baseline would otherwise spread their larger solves over the cores)."""
     code = (
-        "import json, sys; from tsmrpm_bench.diagnostics.perf import registration_table; "
-        "print(json.dumps(registration_table(json.loads(sys.argv[1]))))"
+        "import json, sys; from tsmrpm_bench.diagnostics.perf import Case, registration_table; "
+        "print(json.dumps(registration_table([Case(**c) for c in json.loads(sys.argv[1])])))"
     )
     output = subprocess.run(
-        [sys.executable, "-c", code, json.dumps([list(size) for size in sizes])],
+        [sys.executable, "-c", code, json.dumps([asdict(case) for case in cases])],
         capture_output=True,
         text=True,
         check=True,
@@ -257,20 +317,25 @@ def _backend_name() -> str:
 def format_perf(figures: dict) -> str:
     """The figures of :func:`run_perf` as text: the table, then one line per other figure."""
     header = (
-        f"{'dim':>3} {'N':>4} {'baseline':>9} {'default':>8} {'x':>6} {'plain':>8} {'x':>6} "
-        f"{'distort':>8} {'x':>6} {'numpy-ref':>9} {'x':>6}"
+        f"{'case':32s} {'baseline':>9} {'default':>8} {'x':>6} {'exhaust':>8} {'x':>5} "
+        f"{'plain':>7} {'x':>5} {'distort':>8} {'x':>5} {'numpy-ref':>9} {'x':>5}"
     )
-    lines = ["registration, median ms (x: baseline or reference over this)", header]
+    lines = [
+        "registration, median ms (x: baseline, exhaustive or reference over this; "
+        "exhaustive: 0.2's default)",
+        header,
+    ]
     for row in figures["registration"]:
         lines.append(
-            f"{row['dim']:>3} {row['points']:>4} {row['baseline_ms']:>9.2f} "
+            f"{row['case']:32s} {row['baseline_ms']:>9.2f} "
             f"{row['default_ms']:>8.2f} {row['baseline_over_default']:>6.1f} "
-            f"{row['plain_ms']:>8.2f} {row['baseline_over_plain']:>6.1f} "
-            f"{row['distortion_ms']:>8.2f} {row['baseline_over_distortion']:>6.1f} "
-            f"{row['reference_default_ms']:>9.2f} {row['reference_over_default']:>6.1f}"
+            f"{row['exhaustive_ms']:>8.2f} {row['exhaustive_over_default']:>5.1f} "
+            f"{row['plain_ms']:>7.2f} {row['baseline_over_plain']:>5.1f} "
+            f"{row['distortion_ms']:>8.2f} {row['baseline_over_distortion']:>5.1f} "
+            f"{row['reference_default_ms']:>9.2f} {row['reference_over_default']:>5.1f}"
         )
-    for section in ("many", "first_call", "simulation", "context"):
-        for name, value in figures[section].items():
+    for section in ("clouds", "many", "first_call", "simulation", "context"):
+        for name, value in figures.get(section, {}).items():
             text = f"{value:.4g}" if isinstance(value, float) else str(value)
             lines.append(f"{section}.{name:28s} {text}")
     return "\n".join(lines)

@@ -1,6 +1,12 @@
 import numpy as np
 from tsmrpm_bench.diagnostics.baseline_rpm import baseline_tps_rpm
-from tsmrpm_bench.diagnostics.perf import format_perf, many_throughput, registration_table
+from tsmrpm_bench.diagnostics.perf import (
+    Case,
+    cloud_cost,
+    format_perf,
+    many_throughput,
+    registration_table,
+)
 from tsmrpm_bench.grid import TRAINING_STATE
 
 
@@ -17,14 +23,30 @@ def test_baseline_registers_a_rope_onto_a_moved_copy():
 
 
 def test_registration_table_and_throughput_report_every_figure():
-    rows = registration_table(((2, 21, 1, 1), (3, 21, 1, 1)))
+    rows = registration_table((Case(2, 21, 1, 1), Case(2, 21, 1, 1, cloud=60), Case(3, 21, 1, 1)))
     many = many_throughput(plans=2, workers=2)
 
-    assert [(row["dim"], row["points"]) for row in rows] == [(2, 21), (3, 21)]
+    assert [row["case"] for row in rows] == [
+        "2D 21 onto 21",
+        "2D 21 onto 60-point cloud",
+        "3D 21 onto 21",
+    ]
     for row in rows:
-        assert all(np.isfinite(value) and value > 0 for value in row.values())
+        numbers = [value for value in row.values() if not isinstance(value, str)]
+        assert all(np.isfinite(value) and value >= 0 for value in numbers)
+        assert row["default_ms"] > 0 and row["exhaustive_over_default"] > 0
+    clouds = cloud_cost(rows)
+    assert list(clouds) == ["2D 21 onto 60-point cloud over 21 onto 21"]
+    assert clouds["2D 21 onto 60-point cloud over 21 onto 21"] > 0
     assert many["parallel_paper_sweep_s"] > 0
     text = format_perf(
-        {"registration": rows, "many": many, "first_call": {}, "simulation": {}, "context": {}}
+        {
+            "registration": rows,
+            "clouds": clouds,
+            "many": many,
+            "first_call": {},
+            "simulation": {},
+            "context": {},
+        }
     )
-    assert "baseline" in text and "parallel_plans_per_s" in text
+    assert "baseline" in text and "parallel_plans_per_s" in text and "60-point cloud" in text
