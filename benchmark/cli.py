@@ -190,6 +190,8 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _registration_quality(args: argparse.Namespace) -> int:
+    if args.clouds:
+        return _cloud_quality(args)
     from tsmrpm_bench.diagnostics.registration_quality import measure, summarize
 
     variants = args.variant or ["default", "root-anchored"]
@@ -208,6 +210,25 @@ def _registration_quality(args: argparse.Namespace) -> int:
     summary.to_csv(args.out / "summary.csv")
     print(summary.T.to_string(float_format=lambda value: f"{value:.4f}"))
     print(f"wrote {args.out / 'registrations.csv'} and {args.out / 'summary.csv'}")
+    return 0
+
+
+def _cloud_quality(args: argparse.Namespace) -> int:
+    from tsmrpm_bench.diagnostics.cloud_quality import FAMILIES, measure, summarize
+
+    families = list(FAMILIES)
+    print(
+        f"registering {args.cases} seeded clouds of each of {len(families)} families",
+        file=sys.stderr,
+        flush=True,
+    )
+    rows = measure(families, cases=args.cases)
+    summary = summarize(rows)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows.to_csv(args.out / "clouds.csv", index=False)
+    summary.to_csv(args.out / "clouds-summary.csv")
+    print(summary.to_string(float_format=lambda value: f"{value:.4f}"))
+    print(f"wrote {args.out / 'clouds.csv'} and {args.out / 'clouds-summary.csv'}")
     return 0
 
 
@@ -414,6 +435,15 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         choices=["default", "root-anchored", "plain", "cpd"],
         help="registration variant (repeatable; default: default and root-anchored)",
+    )
+    quality.add_argument(
+        "--clouds",
+        action="store_true",
+        help="register onto point clouds of known ropes instead (even, uneven, occluded, 3D, "
+        "helix; see diagnostics/cloud_quality.py), --cases of each",
+    )
+    quality.add_argument(
+        "--cases", type=_positive, default=100, help="clouds per family with --clouds"
     )
     quality.set_defaults(handler=_registration_quality)
 

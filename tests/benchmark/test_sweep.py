@@ -277,12 +277,10 @@ def test_resuming_with_another_config_is_refused(smoke_run, tmp_path, capsys):
     assert (out / "rows.csv").read_bytes() == rows_before
 
 
-def test_trials_that_raise_become_error_rows_and_a_root_grasp_is_not_executed(
-    smoke_run, tmp_path, capsys
-):
-    # Dropping 99% of the observed points leaves trial 11 with the root alone: TSM-RPM needs
-    # at least 2 test points and raises ValueError while planning; TPS-RPM still plans, onto
-    # the root, which the other arm holds: that plan is not sent to the robot.
+def test_trials_that_raise_become_error_rows(smoke_run, tmp_path, capsys):
+    # Dropping 99% of the observed points leaves trial 11 with the root alone, and both
+    # methods' registration needs a target of 3 points to carry its 2D TPS: both raise
+    # ValueError while planning.
     config = tmp_path / "sparse.toml"
     config.write_text("[run]\ntrials = [11]\n\n[observation]\ndrop_fraction = 0.99\n")
     out = tmp_path / "out"
@@ -293,25 +291,40 @@ def test_trials_that_raise_become_error_rows_and_a_root_grasp_is_not_executed(
     code = main(["run", "--config", str(config), "--out", str(out), "--workers", "1"])
 
     assert code == 0
-    assert "2 rows (error 1, unplannable 1)" in capsys.readouterr().out
+    assert "2 rows (error 2)" in capsys.readouterr().out
     header, rows = read_csv(out / "trials.csv")
     assert header == list(COLUMNS)
     assert [key(row) for row in rows] == [(11, m) for m in METHODS]
     state = load_config(SMOKE).grid.state(11)
-    by_method = {row["method"]: row for row in rows}
-    planning_error, root_grasp = by_method["tsm-rpm"], by_method["tps-rpm"]
-    assert planning_error["status"] == "error"
-    assert planning_error["error"].startswith("ValueError: ")
-    assert "at least 2 points" in planning_error["error"]
-    assert planning_error["distortion_m2"] == planning_error["grasp_index"] == ""
-    assert root_grasp["status"] == "unplannable" and "grasps the root" in root_grasp["error"]
-    assert root_grasp["grasp_index"] == "0" and root_grasp["sim_steps"] == ""
-    assert root_grasp["overstretched"] in ("False", "True") and root_grasp["distortion_m2"] == ""
+    for row in rows:
+        assert row["status"] == "error" and row["error"].startswith("ValueError: ")
+        assert "`target` to have at least 3 points" in row["error"]
+        assert row["distortion_m2"] == row["grasp_index"] == row["sim_steps"] == ""
     for row in rows:
         assert [float(row[c]) for c in STATE_COLUMNS] == [getattr(state, c) for c in STATE_COLUMNS]
         assert float(row["wall_s"]) >= 0
     info = json.loads((out / "run.json").read_text())
-    assert info["statuses"] == {"error": 1, "unplannable": 1}
+    assert info["statuses"] == {"error": 2}
+
+
+def test_a_plan_grasping_the_held_root_is_not_executed(smoke_run, tmp_path, capsys):
+    plugin = Path(__file__).parent / "plugins" / "root_grasp.py"
+    config = tmp_path / "root.toml"
+    config.write_text(
+        f'[run]\ntrials = [11]\nmethods = ["tps-rpm-root-grasp"]\nplugins = ["{plugin}"]\n'
+    )
+    out = tmp_path / "out"
+    smoke_out, _ = smoke_run
+    shutil.copytree(smoke_out / "demos", out / "demos")
+
+    assert main(["run", "--config", str(config), "--out", str(out), "--workers", "1"]) == 0
+
+    assert "1 rows (unplannable 1)" in capsys.readouterr().out
+    _, rows = read_csv(out / "trials.csv")
+    (row,) = rows
+    assert row["status"] == "unplannable" and "grasps the root" in row["error"]
+    assert row["grasp_index"] == "0" and row["sim_steps"] == ""
+    assert row["overstretched"] in ("False", "True") and row["distortion_m2"] == ""
 
 
 def _dying_worker_pool(workers):
