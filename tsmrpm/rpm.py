@@ -92,12 +92,15 @@ class RPMConfig:
     density_bandwidth : float
         Width of the Gaussian that counts a cloud point's neighbours for `balance_cloud`, in
         units of the source's node spacing (the median distance to the nearest neighbour).
+        On the measured rope clouds 0.5 lost occluded ones (79% good against 92%), and 0.75
+        and 1 were within four in a hundred of each other on every family.
     thin_cloud : float
         A cloud (more points than the source) is annealed on farthest-point samples spaced by
         this many node spacings, each the mean of the points nearest it and carrying their
         mass; the last correspondence and the objective are then taken on the whole cloud.
-        0 anneals on the whole cloud (slower; the same within about 1 mm on the rope clouds
-        measured).
+        0 anneals on the whole cloud: slower (2.4 times on 500 points), as often good on the
+        measured rope clouds, and with warped nodes a median 2 mm (at most about 1 cm) from
+        the thinned registration's.
     normalize : bool
         False: T, lambda and outlier_distance are in the clouds' own units (metres for the
         paper's schedule). True: the clouds are first scaled so that the source's RMS radius is
