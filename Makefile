@@ -23,6 +23,7 @@ install: $(STAMP)
 
 test: install
 	$(BIN)/ruff check .
+	$(BIN)/mypy
 	$(BIN)/python -m pytest
 	$(BIN)/mkdocs build --strict --quiet --site-dir build/site
 
