@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 from tsmrpm_bench.diagnostics.baseline_rpm import baseline_tps_rpm
+from tsmrpm_bench.diagnostics.cloud_quality import NOISE_M, along, rope_length
 from tsmrpm_bench.grid import PAPER_GRID, TRAINING_STATE, straightening_demo
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.execute import execute
@@ -35,7 +36,6 @@ DEFAULT = RPMConfig()
 EXHAUSTIVE = RPMConfig(start_pruning=(), balance_cloud=False, thin_cloud=0.0)
 # shape_distortion as the benchmark calls it: the run's settings with one rotation start.
 DISTORTION = RPMConfig(rotation_starts=1)
-CLOUD_NOISE_M = 0.0015
 
 
 @dataclass(frozen=True)
@@ -137,15 +137,6 @@ def _interleaved_ms(calls: dict, targets: list[np.ndarray], repeats: int) -> dic
     return {name: 1e3 * float(np.median(times)) for name, times in samples.items()}
 
 
-def _cloud_along(nodes: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
-    """`count` points evenly along the polyline through `nodes`, with Gaussian noise."""
-    lengths = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
-    cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
-    arc = np.linspace(0.0, cumulative[-1], count)
-    points = np.column_stack([np.interp(arc, cumulative, axis) for axis in nodes.T])
-    return points + rng.normal(0.0, CLOUD_NOISE_M, points.shape)
-
-
 def registration_table(cases=CASES, repeats: int = 3) -> list[dict]:
     """One row per case: medians in milliseconds of the NumPy baseline, `tps_rpm` with the
     default, exhaustive (0.2's default), plain and one-start (shape distortion) settings, the
@@ -155,7 +146,11 @@ def registration_table(cases=CASES, repeats: int = 3) -> list[dict]:
         train, tests = _ropes(case.dim, case.points, case.states)
         if case.cloud:
             rng = np.random.default_rng(0)
-            tests = [_cloud_along(test, case.cloud, rng) for test in tests]
+            tests = [
+                along(test, np.linspace(0.0, rope_length(test), case.cloud))
+                + rng.normal(0.0, NOISE_M, (case.cloud, case.dim))
+                for test in tests
+            ]
         tps_rpm(train, tests[0])  # compiled kernels loaded before the clock starts
         times = _interleaved_ms(
             {
