@@ -313,10 +313,13 @@ def tps_rpm(source, target, config: RPMConfig = RPMConfig(), fixed_pairs=None) -
     pairs = _check_pairs(fixed_pairs, source.shape[0], target.shape[0])
 
     x, y, shift, scale = _normalised_clouds(source, target, config)
-    whole = _Target(y, _capacity(config, x, y, pairs), pairs)
-    annealed = whole
-    if whole.is_cloud(x) and config.thin_cloud > 0:
-        annealed = whole.thinned(config.thin_cloud * node_spacing(x))
+    whole = annealed = _Target(y, 1.0, pairs)
+    if len(y) > len(x):  # a cloud
+        spacing = node_spacing(x)
+        if config.balance_cloud:
+            whole = annealed = _Target(y, _capacity(config, spacing, y, pairs), pairs)
+        if config.thin_cloud > 0:
+            annealed = whole.thinned(config.thin_cloud * spacing)
 
     starts = _rigid_starts(x, annealed.points, config.rotation_starts)
     candidates = _anneal(x, annealed, starts, config, whole)
@@ -466,14 +469,11 @@ def node_spacing(points: np.ndarray) -> float:
     return float(np.sqrt(np.median(squared.min(axis=1))))
 
 
-def _capacity(config: RPMConfig, source: np.ndarray, target: np.ndarray, pairs: np.ndarray):
-    """What each target point's column of M sums to with the outlier row: 1, or for a cloud
-    with `balance_cloud` the source's mass per length of rope times the length the point
+def _capacity(config: RPMConfig, spacing: float, target: np.ndarray, pairs: np.ndarray):
+    """What each point of a cloud's column of M sums to with the outlier row (`balance_cloud`):
+    the source's mass per length of rope (one node per `spacing`) times the length the point
     stands for, the inverse of its neighbours counted by a Gaussian of width w (a point on an
     even stretch of density rho has about sqrt(2 pi) w rho of them)."""
-    if not (config.balance_cloud and len(target) > len(source)):
-        return 1.0
-    spacing = node_spacing(source)
     width = config.density_bandwidth * spacing
     neighbours = np.exp(-squared_distances(target, target) / (2 * width * width)).sum(axis=1)
     capacity = np.minimum(1.0, np.sqrt(2 * np.pi) * width / (spacing * neighbours))
@@ -490,9 +490,6 @@ class _Target:
     capacity: float | np.ndarray
     pairs: np.ndarray
 
-    def is_cloud(self, source: np.ndarray) -> bool:
-        return len(self.points) > len(source)
-
     def thinned(self, radius: float) -> _Target:
         """Farthest-point samples until every point lies within `radius` of one, each moved to
         the mean of the points nearest it and carrying their capacity; the points of known
@@ -501,14 +498,16 @@ class _Target:
         fixed = [int(j) for j in pairs[:, 1]]
         first = fixed or [int(np.argmax(np.sum((cloud - cloud.mean(axis=0)) ** 2, axis=1)))]
         samples = list(first)
-        nearest = squared_distances(cloud, cloud[samples]).min(axis=1)
+        squared = squared_distances(cloud, cloud[samples])
+        owner, nearest = squared.argmin(axis=1), squared.min(axis=1)
         while nearest.max() > radius * radius:
             sample = int(np.argmax(nearest))
+            distance = squared_distances(cloud, cloud[[sample]])[:, 0]
+            closer = distance < nearest  # strictly: a tie stays with the earlier sample
+            owner[closer], nearest[closer] = len(samples), distance[closer]
             samples.append(sample)
-            nearest = np.minimum(nearest, squared_distances(cloud, cloud[[sample]])[:, 0])
         if len(samples) == len(cloud):
             return self
-        owner = np.argmin(squared_distances(cloud, cloud[samples]), axis=1)
         owner[fixed] = np.arange(len(fixed))
         counts = np.bincount(owner, minlength=len(samples))
         means = (
@@ -534,7 +533,7 @@ def _anneal(
     and the objective taken on `whole`, the target before thinning."""
     y = target.points
     phases = _Phases(x, target, initials, config, _basis_of(x))
-    temperatures, lambdas = config.schedule()
+    temperatures, lambdas = phases.temperatures, phases.lambdas
     alive = list(range(len(initials)))
     done = 0
     for step, margin in config.pruning_steps():
@@ -593,6 +592,7 @@ class _Phases:
         self.x, self.config, self.basis = x, config, basis
         self.y, self.capacity, self.pairs = target.points, target.capacity, target.pairs
         self.compiled = _use_compiled(config.backend)
+        self.temperatures, self.lambdas = config.schedule()
         dim, n = x.shape[1], x.shape[0]
         self.transforms = list(initials)
         self.linears = np.stack([t.linear for t in initials]).astype(float)
@@ -624,11 +624,11 @@ class _Phases:
     def run(self, first: int, stop: int) -> np.ndarray:
         """Steps first .. stop - 1; returns the correspondence (S, N + 1, N' + 1) at the
         temperature of step `stop` (the last step's at the schedule's end)."""
-        temperatures, lambdas = self.config.schedule()
-        final = temperatures[min(stop, len(temperatures) - 1)]
         if self.compiled:
-            return self._run_compiled(first, stop, temperatures, lambdas)
+            return self._run_compiled(first, stop)
         config, basis, y = self.config, self.basis, self.y
+        temperatures, lambdas = self.temperatures, self.lambdas
+        final = temperatures[min(stop, len(temperatures) - 1)]
         for temperature, lam in zip(temperatures[first:stop], lambdas[first:stop], strict=True):
             for _ in range(config.inner_iterations):
                 matches = _soft_correspondence(
@@ -646,7 +646,7 @@ class _Phases:
                     self.warped[k] = basis.at_source(self.transforms[k])
         return _soft_correspondence(self.warped, y, final, config, self.pairs, self.capacity)
 
-    def _run_compiled(self, first, stop, temperatures, lambdas) -> np.ndarray:
+    def _run_compiled(self, first, stop) -> np.ndarray:
         config, basis, x = self.config, self.basis, self.x
         norm = basis.normalisation
         self.weights, self.linears, self.translations, self.warped, matches = (
@@ -659,8 +659,8 @@ class _Phases:
                 np.ascontiguousarray(self.weights),
                 first,
                 stop,
-                temperatures,
-                lambdas,
+                self.temperatures,
+                self.lambdas,
                 config.inner_iterations,
                 float(config.outlier_distance),
                 config.sinkhorn_iterations,
