@@ -15,7 +15,7 @@ $(BIN)/python:
 # the checkout's files, so go-to-definition and type checkers follow `tsmrpm_bench` imports.
 $(STAMP): $(BIN)/python pyproject.toml $(PACKAGE_DIRS)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[bench,dask,test,docs,dev]' \
+	$(BIN)/python -m pip install --quiet -e '.[bench,dask,gym,test,docs,dev]' \
 		--config-settings editable_mode=strict
 	touch $(STAMP)
 
