@@ -23,7 +23,6 @@ from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.methods import Method, PlannedMethod, make_plans
 from tsmrpm_bench.plugins import load_plugins
 from tsmrpm_bench.records import (
-    Column,
     Demonstration,
     Observed,
     Plan,
@@ -36,16 +35,17 @@ from tsmrpm_bench.records import (
 from tsmrpm_bench.sim.execute import Run
 from tsmrpm_bench.sim.records import Execution, Grasp, Step
 from tsmrpm_bench.sim.scene import Scene
-from tsmrpm_bench.tasks import TASKS, Task, columns_of, identity
+from tsmrpm_bench.tasks import TASKS, columns_of, identity
 
 
-def observe(trial: Trial, nodes: np.ndarray, step: int) -> Observed:
+def observe(trial: Trial, nodes: np.ndarray, step: int, frame: int = 0) -> Observed:
     """Observe the rope lying at `nodes` before `step` with the trial's observation model,
     seeded with ``default_rng([seed, state_index])`` for the first step (so every swept
     setting of a state sees the same draws, scaled: paired comparisons) and
-    ``[seed, state_index, step]`` for a later one."""
-    key = [trial.seed, trial.state_index] + ([step] if step else [])
-    rng = np.random.default_rng(key)
+    ``[seed, state_index, step]`` for a later one; after `frame` > 0 waypoints of the step
+    (the Gymnasium environments observe after every one) ``[seed, state_index, step, frame]``."""
+    key = [trial.seed, trial.state_index] + ([step] if step or frame else [])
+    rng = np.random.default_rng(key + ([frame] if frame else []))
     rope = trial.simulation.rope
     return trial.observation.observe(nodes, rng, rope.length_m, trial.state.root_pose)
 
@@ -108,9 +108,9 @@ def run_trial(
     for method in chosen:
         method_started = time.perf_counter()
         try:
-            outcome = _MethodTrial(
-                trial, task, columns, base, method, demo, scene, nodes, on_tick
-            ).run(observed, plans[method.name])
+            outcome = _MethodTrial(trial, method, demo, scene, nodes, on_tick).run(
+                observed, plans[method.name]
+            )
         except Exception as error:  # noqa: BLE001 - a failed trial is a row
             row = Row(columns, **base, method=method.name, status=Status.ERROR,
                       error=error_message(error))  # fmt: skip
@@ -120,76 +120,28 @@ def run_trial(
     return outcomes
 
 
-class _MethodTrial:
-    """One method's trial of several steps in one scene."""
+class TrialRecorder:
+    """What one (trial, method) did: the observation before each step, each step as sent to
+    the robot and the planning time; it scores them into the row. The sweep's trial and the
+    Gymnasium environments record through it."""
 
     def __init__(
         self,
         trial: Trial,
-        task: Task,
-        columns: tuple[Column, ...],
-        base: dict[str, Any],
-        method: Method[Any],
         demo: Demonstration,
-        scene: Scene,
-        nodes: np.ndarray,
-        on_tick: Callable[[], None] | None,
+        method: str,
+        registration_s: float | None = 0.0,
     ):
-        self.trial, self.task, self.columns, self.base = trial, task, columns, base
-        self.method, self.demo, self.scene, self.nodes = method, demo, scene, nodes
-        self.on_tick = on_tick
+        self.trial, self.demo, self.method = trial, demo, method
+        self.task = TASKS.get(trial.task)
+        self.columns = columns_of(self.task)
+        self.base = identity(trial)
         self.observed: list[Observed] = []
         self.plans: list[Step] = []
-        self.registration_s = 0.0
+        self.registration_s = registration_s
 
     def row(self, **cells) -> Row:
-        return Row(self.columns, **self.base, method=self.method.name, **cells)
-
-    def run(self, first: Observed, planned: PlannedMethod) -> TrialOutcome:
-        run: Run | None = None
-        ended: Execution | None = None
-        for index in range(len(self.demo.steps)):
-            if index == 0 or getattr(self.method, "observes_once", False):
-                observed = first
-            else:
-                assert run is not None  # the first step started it
-                observed = observe(self.trial, run.nodes()[:, : first.nodes.shape[1]], index)
-            if index > 0:
-                planned = make_plans((self.method,), self.demo, index, observed.observation)[
-                    self.method.name
-                ]
-            self.observed.append(observed)
-            if planned.error is not None:
-                return self.failed(Status.ERROR, error_message(planned.error), run)
-            assert planned.plan is not None  # a method that did not fail planned
-            self.registration_s += planned.registration_s
-            step = self.resolve(planned.plan, observed)
-            self.plans.append(step)
-            if problem := _held_twice(step, run):
-                return self.failed(Status.UNPLANNABLE, problem, run)
-            if run is None:
-                fixtures = self.task.fixtures(self.nodes, self.trial.simulation)
-                run = Run.start(
-                    self.scene, self.nodes, self.trial.state.root_pose, fixtures, self.on_tick
-                )
-            ended = run.perform(step)
-            if ended is not None:
-                break
-        assert run is not None  # a demonstration has a step
-        return self.finish(ended or run.result())
-
-    def resolve(self, plan: Plan, observed: Observed) -> Step:
-        """The plan as sent to the robot: its grasps on rope nodes."""
-        segments = self.trial.simulation.rope.segments
-        grasps = []
-        for grasp in plan.grasps:
-            on_rope = grasp.on == "rope"
-            node = int(grasp.index if on_rope else observed.node_indices[grasp.index])
-            if not 0 <= node <= segments:
-                raise ValueError(f"Expected the plan's grasp on a rope node in [1, {segments}], "
-                                 f"got node {node}.")  # fmt: skip
-            grasps.append(Grasp(grasp.arm, node, grasp.yaw, grasp.rigid))
-        return Step(plan.releases, tuple(grasps), plan.motions)
+        return Row(self.columns, **self.base, method=self.method, **cells)
 
     def result(self, execution: Execution | None) -> TrialResult:
         return TrialResult(
@@ -226,7 +178,70 @@ class _MethodTrial:
         return TrialOutcome(row, tuple(self.observed), tuple(self.plans), execution)
 
 
-def _held_twice(step: Step, run: Run | None) -> str:
+def resolve(plan: Plan, observed: Observed, segments: int) -> Step:
+    """A method's plan as sent to the robot: its grasps on rope nodes (of a rope of
+    `segments` segments)."""
+    grasps = []
+    for grasp in plan.grasps:
+        on_rope = grasp.on == "rope"
+        node = int(grasp.index if on_rope else observed.node_indices[grasp.index])
+        if not 0 <= node <= segments:
+            raise ValueError(f"Expected the plan's grasp on a rope node in [1, {segments}], "
+                             f"got node {node}.")  # fmt: skip
+        grasps.append(Grasp(grasp.arm, node, grasp.yaw, grasp.rigid))
+    return Step(plan.releases, tuple(grasps), plan.motions)
+
+
+class _MethodTrial(TrialRecorder):
+    """One method's trial of several steps in one scene."""
+
+    def __init__(
+        self,
+        trial: Trial,
+        method: Method[Any],
+        demo: Demonstration,
+        scene: Scene,
+        nodes: np.ndarray,
+        on_tick: Callable[[], None] | None,
+    ):
+        super().__init__(trial, demo, method.name)
+        self.method_object, self.scene, self.nodes = method, scene, nodes
+        self.on_tick = on_tick
+
+    def run(self, first: Observed, planned: PlannedMethod) -> TrialOutcome:
+        run: Run | None = None
+        ended: Execution | None = None
+        method = self.method_object
+        for index in range(len(self.demo.steps)):
+            if index == 0 or getattr(method, "observes_once", False):
+                observed = first
+            else:
+                assert run is not None  # the first step started it
+                observed = observe(self.trial, run.nodes()[:, : first.nodes.shape[1]], index)
+            if index > 0:
+                planned = make_plans((method,), self.demo, index, observed.observation)[method.name]
+            self.observed.append(observed)
+            if planned.error is not None:
+                return self.failed(Status.ERROR, error_message(planned.error), run)
+            assert planned.plan is not None  # a method that did not fail planned
+            self.registration_s = (self.registration_s or 0.0) + planned.registration_s
+            step = resolve(planned.plan, observed, self.trial.simulation.rope.segments)
+            self.plans.append(step)
+            if problem := held_twice(step, run):
+                return self.failed(Status.UNPLANNABLE, problem, run)
+            if run is None:
+                fixtures = self.task.fixtures(self.nodes, self.trial.simulation)
+                run = Run.start(
+                    self.scene, self.nodes, self.trial.state.root_pose, fixtures, self.on_tick
+                )
+            ended = run.perform(step)
+            if ended is not None:
+                break
+        assert run is not None  # a demonstration has a step
+        return self.finish(ended or run.result())
+
+
+def held_twice(step: Step, run: Run | None) -> str:
     """Why `step` must not be sent: it grasps a node another arm holds (after the step's
     releases), or two arms grasp one node; empty when it may be."""
     holding = {} if run is None else dict(run.held_nodes())

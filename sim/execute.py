@@ -47,6 +47,11 @@ class Run:
         self.nodes_now = np.empty((scene.config.rope.segments + 1, 3))
         self.settle_ticks = int(round(scene.config.settle_s / scene.config.time_step_s))
         self.finished: Execution | None = None
+        # The current step's motions, moving arms and where their tracking stands.
+        self.motions: list[Motion] = []
+        self.moving: list[Arm] = []
+        self.current: list[np.ndarray] = []
+        self.current_yaw: list[float] = []
 
     @classmethod
     def start(
@@ -82,6 +87,25 @@ class Run:
     def perform(self, step: Step) -> Execution | None:
         """Perform `step`; the run's outcome if it ended in it (a failure or a severed rope),
         else None, and the next step may follow."""
+        if (ended := self.begin_step(step)) is not None:
+            return ended
+        frames = step.frames
+        for frame in range(frames):
+            if self.severed:
+                break  # the outcome is decided; the arms stop
+            targets = [motion.waypoints[frame] for motion in self.motions]
+            yaws = [motion.yaws[frame] for motion in self.motions]
+            if (ended := self.reach(frame, targets, yaws)) is not None:
+                return ended
+        return self.end_step(max(frames - 1, 0))
+
+    # A step one waypoint at a time (as `perform` runs it, and the Gymnasium environments):
+    # `begin_step`, then `reach` for each frame, then `end_step`.
+
+    def begin_step(self, step: Step) -> Execution | None:
+        """Start `step`: its releases and grasps, then the rope settles; the run's outcome if
+        it ended there. Its motions' first yaws are where the arms' tracking starts; their
+        waypoints are reached by :meth:`reach`."""
         if self.finished is not None:
             raise RuntimeError("Expected no step after the run ended.")
         self.step_index += 1
@@ -96,7 +120,14 @@ class Run:
             self.release(arm)
         if message := self.grasp(start, step.grasps):
             return self.end("unreachable", message)
-        return self.follow(motions)
+        self.motions = motions
+        self.moving = [self.arm(motion.arm) for motion in motions]
+        self.current = [arm.tcp_position() for arm in self.moving]
+        self.current_yaw = [float(motion.yaws[0]) for motion in motions]
+        for _ in range(self.settle_ticks):
+            if message := self.tick(0):
+                return self.end("sim_error", message)
+        return None
 
     def end(self, status: str, error: str = "") -> Execution:
         self.records.append(self._record())
@@ -164,54 +195,51 @@ class Run:
             self.holds[grasp.arm] = (constraint, grasp.rigid, grasp.node)
         return None
 
-    def follow(self, motions: list[Motion]) -> Execution | None:
-        """Settle, move the arms through their waypoints frame by frame, settle."""
+    def reach(self, frame: int, targets: list[np.ndarray], yaws: list[float]) -> Execution | None:
+        """Track the moving arms in straight lines to their waypoints `targets` (3,) at
+        `yaws`, frame `frame` of the step; the run's outcome if it failed. A rope that severs
+        on the way stops the arms (:attr:`severed`)."""
         config = self.scene.config
-        arms = [self.arm(motion.arm) for motion in motions]
-        current = [arm.tcp_position() for arm in arms]
-        current_yaw = [float(motion.yaws[0]) for motion in motions]
         step_length = config.max_tcp_speed_m_s * config.time_step_s
-        for _ in range(self.settle_ticks):
-            if message := self.tick(0):
-                return self.end("sim_error", message)
-        frames = len(motions[0].waypoints) if motions else 0
-        for frame in range(frames):
-            if self.severed:
-                break  # the outcome is decided; the arms stop
-            targets = [motion.waypoints[frame] for motion in motions]
-            turns = [
-                np.angle(np.exp(1j * (motion.yaws[frame] - yaw)))
-                for motion, yaw in zip(motions, current_yaw, strict=True)
-            ]
-            distance = max(
-                np.linalg.norm(target - here) for target, here in zip(targets, current, strict=True)
-            )
-            ticks = max(1, int(np.ceil(distance / step_length)))
-            for k in range(1, ticks + 1 + _CATCH_UP_TICKS):
-                fraction = min(k / ticks, 1.0)
-                errors = [
-                    self.track(arm, here + fraction * (target - here), yaw + fraction * turn)
-                    for arm, here, target, yaw, turn in zip(
-                        arms, current, targets, current_yaw, turns, strict=True
-                    )
-                ]
-                if message := self.tick(frame):
-                    return self.end("sim_error", message)
-                if self.severed or (k >= ticks and max(errors) <= config.ik_tolerance_m):
-                    break
-            else:
-                worst = int(np.argmax(errors))
-                return self.end(
-                    "unreachable",
-                    f"waypoint {frame} at {np.round(targets[worst], 3)} missed by "
-                    f"{errors[worst]:.4f} m",
+        turns = [
+            np.angle(np.exp(1j * (yaw - current)))
+            for yaw, current in zip(yaws, self.current_yaw, strict=True)
+        ]
+        distance = max(
+            np.linalg.norm(target - here)
+            for target, here in zip(targets, self.current, strict=True)
+        )
+        ticks = max(1, int(np.ceil(distance / step_length)))
+        for k in range(1, ticks + 1 + _CATCH_UP_TICKS):
+            fraction = min(k / ticks, 1.0)
+            errors = [
+                self.track(arm, here + fraction * (target - here), yaw + fraction * turn)
+                for arm, here, target, yaw, turn in zip(
+                    self.moving, self.current, targets, self.current_yaw, turns, strict=True
                 )
-            current = targets
-            current_yaw = [yaw + turn for yaw, turn in zip(current_yaw, turns, strict=True)]
-            if not self.severed:
-                self.frames.append((self.nodes_now.copy(), [arm.tcp_pose() for arm in arms]))
+            ]
+            if message := self.tick(frame):
+                return self.end("sim_error", message)
+            if self.severed or (k >= ticks and max(errors) <= config.ik_tolerance_m):
+                break
+        else:
+            worst = int(np.argmax(errors))
+            return self.end(
+                "unreachable",
+                f"waypoint {frame} at {np.round(targets[worst], 3)} missed by "
+                f"{errors[worst]:.4f} m",
+            )
+        self.current = targets
+        self.current_yaw = [yaw + turn for yaw, turn in zip(self.current_yaw, turns, strict=True)]
+        if not self.severed:
+            self.frames.append((self.nodes_now.copy(), [arm.tcp_pose() for arm in self.moving]))
+        return None
+
+    def end_step(self, last_frame: int) -> Execution | None:
+        """End the step whose last frame was `last_frame`: the rope settles; the run's
+        outcome if it ended (a failure or a severed rope), else None."""
         for _ in range(self.settle_ticks):
-            if message := self.tick(max(frames - 1, 0)):
+            if message := self.tick(last_frame):
                 return self.end("sim_error", message)
         self.records.append(self._record())
         if self.severed:
