@@ -17,7 +17,7 @@ The scene knows no task. A new task is one file that calls :func:`register_task`
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -214,21 +214,24 @@ def planar_distortion(demonstrated: np.ndarray, final: np.ndarray, config: RPMCo
     return shape_distortion(demonstrated[:, :2], final[:, :2], replace(config, rotation_starts=1))
 
 
-def max_gripper_distance(root: np.ndarray, grasp: np.ndarray, waypoints: np.ndarray) -> float:
+def max_gripper_distance(
+    root: np.ndarray, grasp: np.ndarray | None, waypoints: np.ndarray
+) -> float:
     """The largest distance between the grippers along a plan as the robot moves it.
 
     Parameters
     ----------
     root : (2,) array
         Where the root gripper holds the rope (it holds still).
-    grasp : (2,) array
-        The rope node the free gripper grasps, where its path starts.
+    grasp : (2,) array or None
+        The rope node the free gripper grasps, where its path starts (None: it grasps
+        nothing, and its path starts at the first waypoint).
     waypoints : (T, 3) array
         The free gripper's waypoints, reached in straight lines. The distance is convex along
         each line, so the largest is at a waypoint or at the grasp.
     """
     height = waypoints[0, 2]
-    path = np.vstack([np.r_[grasp, height], waypoints])
+    path = waypoints if grasp is None else np.vstack([np.r_[grasp, height], waypoints])
     return float(np.linalg.norm(path - np.r_[root, height], axis=1).max())
 
 
@@ -240,6 +243,13 @@ def to_root_frame(points: np.ndarray, root_pose) -> np.ndarray:
     framed = np.array(points, dtype=float)
     framed[:, :2] = (framed[:, :2] - origin) @ rotation
     return framed
+
+
+# The terminal reward's penalties (PaperScores.reward), in the distortion's unit (1e-5 m^2): an
+# overstretching plan or a severed rope costs as much as Table I's mean TPS-RPM distortion,
+# a failed trial more than either.
+REWARD_PENALTY = 10.0
+FAILED_PENALTY = 50.0
 
 
 class PaperScores:
@@ -264,12 +274,25 @@ class PaperScores:
         plain = replace(config, affine_regularization=0.0, rotation_starts=1)
         return self.distortion(demonstrated, final, plain)
 
+    def reward(self, values: Mapping[str, Any]) -> float:
+        """The Gymnasium environments' reward at a trial's end, from its scores: minus the
+        distortion in the report's unit (1e-5 m^2), minus REWARD_PENALTY for an overstretching
+        plan and again for a severed rope; minus FAILED_PENALTY where the final shape was not
+        measured (the trial failed)."""
+        distortion = values.get("distortion_m2")
+        if distortion is None or not np.isfinite(distortion):
+            return -FAILED_PENALTY
+        penalties = bool(values.get("overstretched")) + bool(values.get("severed"))
+        return -1e5 * float(distortion) - REWARD_PENALTY * penalties
+
     def score(self, result: TrialResult) -> Scores:
         trial, plan, observed = result.trial, result.plans[0], result.observed[0]
         nodes = observed.nodes
         motion = plan.motions[0]
-        grasp_index = next(g.node for g in plan.grasps if g.arm == motion.arm)
-        planned = max_gripper_distance(nodes[0], nodes[grasp_index], motion.waypoints)
+        # A policy's free gripper may move without grasping (a method's always grasps).
+        grasp_index = next((g.node for g in plan.grasps if g.arm == motion.arm), None)
+        grasp = None if grasp_index is None else nodes[grasp_index]
+        planned = max_gripper_distance(nodes[0], grasp, motion.waypoints)
         values: dict[str, Any] = dict(
             max_gripper_distance_m=planned,
             overstretched=bool(trial.simulation.rope.is_overstretched(planned)),

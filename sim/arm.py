@@ -17,6 +17,10 @@ from tsmrpm_bench.sim.looks import URDF_FLAGS, color_urdf_body
 
 ARM_JOINTS = tuple(f"joint_{k}" for k in range(1, 7))
 TCP_LINK = "tcp"
+# The arm's reach from its shoulder (joint 2's axis) and the shoulder's height above the base
+# (assets/lrmate200id7l/README.md): no TCP pose lies farther from the base.
+REACH_M = 0.911
+SHOULDER_HEIGHT_M = 0.33
 # A bent-elbow posture that keeps IK away from the stretched-out singularity.
 HOME = np.radians([0.0, 20.0, -10.0, 0.0, -80.0, 0.0])
 
