@@ -54,6 +54,7 @@ nav:
       - Winding at scale: studies/winding.md
   - Costs: costs.md
   - Running on Dask: dask.md
+  - Gymnasium environments: gym.md
   - Extending the benchmark: extending.md
   - API reference:
       - tsmrpm: api/tsmrpm.md

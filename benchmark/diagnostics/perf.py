@@ -4,8 +4,8 @@ Each figure is the median of repeats, next to a baseline measured in the same pr
 of NumPy TPS-RPM (:mod:`baseline_rpm`) for registration, the rope and table alone for the
 simulation. :func:`run_perf` is the benchmark of record (`tsmrpm-bench perf`): the
 registration table (N = 21, 50, 100, 200 in 2D, 21 onto a 500-point cloud, 21 and 41 in 3D),
-the many-registration throughput, the first call in a fresh process and the simulation step
-costs, in perf.json.
+the many-registration throughput, the first call in a fresh process, the simulation step
+costs and the Gymnasium environment's steps per second under a random policy, in perf.json.
 """
 
 from __future__ import annotations
@@ -107,6 +107,37 @@ def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> di
         "tracking_over_idle": step_ms / idle_ms,
         "wall_s_per_simulated_s": step_ms / 1e3 * (1.0 / config.time_step_s),
         "build_ms": 1e3 * float(np.median(build)),
+    }
+
+
+def env_steps_per_second(steps: int = 200, env_id: str = "tsmrpm/Straighten-v0") -> dict:
+    """Steps per second of a Gymnasium environment under a random policy (actions drawn from
+    its action space, seeded), resets and the end-of-episode scores included; the
+    demonstration is recorded before the clock starts."""
+    import gymnasium
+    import tsmrpm_bench.envs  # noqa: F401 - registers the environments
+
+    env = gymnasium.make(env_id)
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    episodes, ticks, statuses = 0, 0, {}
+    started = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        if terminated or truncated:
+            episodes += 1
+            ticks += info["sim_steps"] or 0
+            statuses[info["status"]] = statuses.get(info["status"], 0) + 1
+            env.reset()
+    seconds = time.perf_counter() - started
+    env.close()
+    return {
+        "env": env_id,
+        "steps": steps,
+        "steps_per_s": steps / seconds,
+        "episodes": episodes,
+        "sim_steps_per_episode": ticks / max(episodes, 1),
+        **{f"episodes_{status}": count for status, count in sorted(statuses.items())},
     }
 
 
@@ -251,7 +282,8 @@ def run_perf(out_dir: Path, trials: int = 3, cases=CASES) -> dict:
     """The benchmark of record: every figure above, written to OUT_DIR/perf.json.
 
     Returns the figures: "registration" (the table, one dict per row), "clouds" (each cloud
-    row's time against its nodes' row), "many", "first_call", "simulation" and "context";
+    row's time against its nodes' row), "many", "first_call", "simulation", "gym" and
+    "context";
     :func:`format_perf` prints them.
     """
     started = time.perf_counter()
@@ -262,6 +294,7 @@ def run_perf(out_dir: Path, trials: int = 3, cases=CASES) -> dict:
         "many": many_throughput(),
         "first_call": first_call_cost(),
         "simulation": simulation_step_cost(trials),
+        "gym": env_steps_per_second(),
     }
     figures["context"] = {
         "python": platform.python_version(),
@@ -329,7 +362,7 @@ def format_perf(figures: dict) -> str:
             f"{row['distortion_ms']:>8.2f} {row['baseline_over_distortion']:>5.1f} "
             f"{row['reference_default_ms']:>9.2f} {row['reference_over_default']:>5.1f}"
         )
-    for section in ("clouds", "many", "first_call", "simulation", "context"):
+    for section in ("clouds", "many", "first_call", "simulation", "gym", "context"):
         for name, value in figures.get(section, {}).items():
             text = f"{value:.4g}" if isinstance(value, float) else str(value)
             lines.append(f"{section}.{name:28s} {text}")

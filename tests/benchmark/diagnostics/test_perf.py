@@ -3,6 +3,7 @@ from tsmrpm_bench.diagnostics.baseline_rpm import baseline_tps_rpm
 from tsmrpm_bench.diagnostics.perf import (
     Case,
     cloud_cost,
+    env_steps_per_second,
     format_perf,
     many_throughput,
     registration_table,
@@ -50,3 +51,13 @@ def test_registration_table_and_throughput_report_every_figure():
         }
     )
     assert "baseline" in text and "parallel_plans_per_s" in text and "60-point cloud" in text
+
+
+def test_the_environments_speed_under_a_random_policy():
+    figures = env_steps_per_second(steps=6)
+
+    assert figures["steps"] == 6 and figures["steps_per_s"] > 0
+    assert figures["episodes"] >= 1 and figures["sim_steps_per_episode"] > 0
+    ended = sum(value for name, value in figures.items() if name.startswith("episodes_"))
+    assert ended == figures["episodes"]
+    assert "gym.steps_per_s" in format_perf({"registration": [], "gym": figures})
