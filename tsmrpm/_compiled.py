@@ -5,13 +5,17 @@ rigid starts and the same pull of the affine part), written as loops over small 
 one registration makes a handful of Python calls instead of about 90,000. Only the solve of
 Eq. (6) is done differently: the reference calls a rank-revealing QR least-squares solver,
 this module solves the normal equations by Cholesky with one step of refinement on the
-unsquared residual, and falls back to numba's SVD least-squares solver (the same minimiser)
+unsquared residual, and falls back to SciPy's SVD least-squares solver (the same minimiser)
 when the system is rank deficient or badly conditioned. Results agree with the reference to
 rounding (about 1e-13 on the grid ropes).
 
 Importing this module imports numba (about 0.3 s). The kernels are compiled on their first use
-on a machine (30-75 s here, once; most of it numba's least-squares solver of the fallback) and
-cached on disk (``cache=True``): later processes load them in under a second.
+on a machine (about 15 s here, once) and cached on disk (``cache=True``): later processes load
+them in under a second. To keep that first compile short the kernels are plain loops: no
+array expressions (each compiles numba's shape checks and their error messages), no numba
+linear algebra (its LAPACK bindings took 20 of the 45 s this once cost). The two BLAS and
+LAPACK calls left, the normal matrix from 48 unknowns on and the rank-deficient fallback,
+leave the compiled code for SciPy's (``objmode``), the library numba's own would call.
 """
 
 from __future__ import annotations
@@ -19,7 +23,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, objmode
+from scipy.linalg import blas as _blas
+from scipy.linalg import lstsq as _scipy_lstsq
 
 _LOG_FLOOR = -700.0
 _TINY = 1e-300
@@ -126,8 +132,10 @@ def _sinkhorn(kernel, transposed, iterations, tol, capacity, rows, columns, mass
     entries stay 1. `transposed` is `kernel` transposed, so that every sum runs over
     contiguous memory."""
     n, m = kernel.shape[0] - 1, kernel.shape[1] - 1
-    rows[:] = 1.0
-    columns[:] = 1.0
+    for i in range(n + 1):
+        rows[i] = 1.0
+    for j in range(m + 1):
+        columns[j] = 1.0
     for _ in range(iterations):
         worst = 0.0
         for i in range(n):
@@ -144,19 +152,85 @@ def _sinkhorn(kernel, transposed, iterations, tol, capacity, rows, columns, mass
 
 @njit(cache=True, nogil=True)
 def _nearest_rotation(matrix):
-    dim = matrix.shape[0]
-    if dim == 2:
+    """The rotation nearest `matrix` (d, d) in the Frobenius norm; d = 2 or 3."""
+    out = np.empty(matrix.shape)
+    if matrix.shape[0] == 2:
         angle = np.arctan2(matrix[1, 0] - matrix[0, 1], matrix[0, 0] + matrix[1, 1])
         c, s = np.cos(angle), np.sin(angle)
-        out = np.empty((2, 2))
         out[0, 0], out[0, 1], out[1, 0], out[1, 1] = c, -s, s, c
         return out
-    left, _, right = np.linalg.svd(matrix)
-    sign = np.sign(np.linalg.det(left @ right))
-    if sign == 0:
-        sign = 1.0
-    left[:, dim - 1] *= sign
-    return left @ right
+    # Horn (1987): the unit quaternion maximising trace(R^T matrix) is the eigenvector of the
+    # largest eigenvalue of this symmetric 4 x 4 matrix.
+    m = matrix
+    k = np.empty((4, 4))
+    k[0, 0] = m[0, 0] + m[1, 1] + m[2, 2]
+    k[1, 1] = m[0, 0] - m[1, 1] - m[2, 2]
+    k[2, 2] = -m[0, 0] + m[1, 1] - m[2, 2]
+    k[3, 3] = -m[0, 0] - m[1, 1] + m[2, 2]
+    k[0, 1] = k[1, 0] = m[2, 1] - m[1, 2]
+    k[0, 2] = k[2, 0] = m[0, 2] - m[2, 0]
+    k[0, 3] = k[3, 0] = m[1, 0] - m[0, 1]
+    k[1, 2] = k[2, 1] = m[0, 1] + m[1, 0]
+    k[1, 3] = k[3, 1] = m[0, 2] + m[2, 0]
+    k[2, 3] = k[3, 2] = m[1, 2] + m[2, 1]
+    vectors = _jacobi_eigenvectors(k)
+    best = 0
+    for i in range(1, 4):
+        if k[i, i] > k[best, best]:
+            best = i
+    w, x, y, z = vectors[0, best], vectors[1, best], vectors[2, best], vectors[3, best]
+    out[0, 0] = w * w + x * x - y * y - z * z
+    out[0, 1] = 2.0 * (x * y - w * z)
+    out[0, 2] = 2.0 * (x * z + w * y)
+    out[1, 0] = 2.0 * (x * y + w * z)
+    out[1, 1] = w * w - x * x + y * y - z * z
+    out[1, 2] = 2.0 * (y * z - w * x)
+    out[2, 0] = 2.0 * (x * z - w * y)
+    out[2, 1] = 2.0 * (y * z + w * x)
+    out[2, 2] = w * w - x * x - y * y + z * z
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _jacobi_eigenvectors(a):
+    """Cyclic Jacobi rotations of the symmetric `a` in place, to its eigenvalues on the
+    diagonal; returns the eigenvectors as columns (Golub and Van Loan, Alg. 8.5.3)."""
+    size = a.shape[0]
+    vectors = np.zeros((size, size))
+    for i in range(size):
+        vectors[i, i] = 1.0
+    for _ in range(50):
+        off = 0.0
+        scale = 0.0
+        for p in range(size):
+            scale += a[p, p] * a[p, p]
+            for q in range(p + 1, size):
+                off += a[p, q] * a[p, q]
+        if off <= 1e-32 * scale or off == 0.0:
+            break
+        for p in range(size - 1):
+            for q in range(p + 1, size):
+                if a[p, q] == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * a[p, q])
+                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for r in range(size):
+                    arp, arq = a[r, p], a[r, q]
+                    a[r, p] = c * arp - s * arq
+                    a[r, q] = s * arp + c * arq
+                for r in range(size):
+                    apr, aqr = a[p, r], a[q, r]
+                    a[p, r] = c * apr - s * aqr
+                    a[q, r] = s * apr + c * aqr
+                for r in range(size):
+                    vrp, vrq = vectors[r, p], vectors[r, q]
+                    vectors[r, p] = c * vrp - s * vrq
+                    vectors[r, q] = s * vrp + c * vrq
+    return vectors
 
 
 @njit(cache=True, nogil=True, fastmath=_REASSOCIATE)
@@ -229,7 +303,7 @@ def _fit(design, design_t, products, bending, bending_root, weights, data, lam, 
     if products.shape[0] > 0:
         gram = np.zeros((p, p))
         if lam > 0:
-            gram[:n_gamma, :n_gamma] = lam * bending
+            _add_scaled(gram, lam, bending)
         flat = gram.reshape(p * p)
         for i in range(n_points):
             w = weights[i]
@@ -237,9 +311,9 @@ def _fit(design, design_t, products, bending, bending_root, weights, data, lam, 
             for k in range(p * p):
                 flat[k] += w * row[k]
     elif p >= _BLAS_SIZE:
-        gram = design_t @ (design * weights[:, None])
+        gram = _blas_gram(design_t, design, weights)
         if lam > 0:
-            gram[:n_gamma, :n_gamma] += lam * bending
+            _add_scaled(gram, lam, bending)
     else:
         gram = np.empty((p, p))
         for a in range(p):
@@ -266,7 +340,10 @@ def _fit(design, design_t, products, bending, bending_root, weights, data, lam, 
             design, design_t, weights, data, bending, lam, alpha, pull, rhs
         )
         _cholesky_solve(lower, upper, correction)
-        return rhs + correction
+        for c in range(dim):
+            for a in range(p):
+                rhs[c, a] += correction[c, a]
+        return rhs
     # Rank deficient (a straight rope with a free affine part): the minimum-norm minimiser of
     # the stacked system, as the reference's rank-revealing solve returns.
     bend_rows = n_gamma if (lam > 0 and n_gamma > 0) else 0
@@ -290,7 +367,43 @@ def _fit(design, design_t, products, bending, bending_root, weights, data, lam, 
             stacked[n_points + bend_rows + a, n_gamma + 1 + a] = root
             for c in range(dim):
                 target[n_points + bend_rows + a, c] = root * pull[a, c]
-    return np.ascontiguousarray(np.linalg.lstsq(stacked, target, rcond=_RANK_TOLERANCE)[0].T)
+    return _lstsq(stacked, target)
+
+
+@njit(cache=True, nogil=True)
+def _add_scaled(gram, lam, bending):
+    """gram[:n, :n] += lam * bending, bending (n, n)."""
+    for a in range(bending.shape[0]):
+        for b in range(bending.shape[1]):
+            gram[a, b] += lam * bending[a, b]
+
+
+# Each object-mode block is a function of its own: numba mis-compiles one inside a branch.
+@njit(cache=True)
+def _blas_gram(design_t, design, weights):
+    with objmode(gram="float64[:, ::1]"):
+        gram = _weighted_gram(design_t, design, weights)
+    return gram
+
+
+@njit(cache=True)
+def _lstsq(stacked, target):
+    with objmode(solution="float64[:, ::1]"):
+        solution = _minimum_norm(stacked, target)
+    return solution
+
+
+def _weighted_gram(design_t, design, weights):
+    """design_t @ (design * weights[:, None]) by BLAS's dgemm, called as numba's matrix
+    product calls it (C^T = B^T A^T in column-major order): the same numbers."""
+    return np.ascontiguousarray(_blas.dgemm(1.0, (design * weights[:, None]).T, design_t.T).T)
+
+
+def _minimum_norm(stacked, target):
+    """The minimum-norm least-squares solution (d, p) of stacked @ X = target by SVD."""
+    return np.ascontiguousarray(
+        _scipy_lstsq(stacked, target, cond=_RANK_TOLERANCE, lapack_driver="gelsd")[0].T
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -334,7 +447,7 @@ def _warp(solution, n_gamma, null_space, kernel_matrix, u, basis_shift, basis_sc
 
 
 @njit(cache=True, nogil=True)
-def anneal(
+def _anneal(
     x,
     y,
     linears,
@@ -359,6 +472,7 @@ def anneal(
     kernel_matrix,
     null_space,
     bending_root,
+    bending,
     design,
 ):
     """Anneal every start through steps first_step .. stop_step - 1 of the schedule.
@@ -373,9 +487,8 @@ def anneal(
     starts, n, dim = linears.shape[0], x.shape[0], x.shape[1]
     m = y.shape[0]
     n_gamma = null_space.shape[1]
-    bending = np.ascontiguousarray(bending_root.T @ bending_root)
-    design_t = np.ascontiguousarray(design.T)
-    y_t = np.ascontiguousarray(y.T)
+    design_t = _transposed(design)
+    y_t = _transposed(y)
     p = design.shape[1]
     products = np.empty((n if p <= _PRODUCTS_SIZE else 0, p * p))
     for i in range(products.shape[0]):
@@ -393,7 +506,6 @@ def anneal(
     mass_rows = np.empty(n)
     data = np.empty((dim, n))
     mass = np.empty(n)
-    eye = np.eye(dim)
     n_steps = temperatures.shape[0]
     for start in range(starts):
         linear = linears[start].copy()
@@ -406,7 +518,10 @@ def anneal(
                     for a in range(dim):
                         value += x[i, a] * linear[a, c]
                     warped[i, c] = value + translation[c]
-        kernel_weights = np.ascontiguousarray(weights_in[start].T)
+        kernel_weights = np.empty((dim, n))
+        for i in range(n):
+            for c in range(dim):
+                kernel_weights[c, i] = weights_in[start, i, c]
         for step in range(first_step, stop_step + 1):
             last = step == stop_step
             temperature = temperatures[min(step, n_steps - 1)]
@@ -434,7 +549,9 @@ def anneal(
                     kernel, rows, columns, y_t, warped, data, mass, basis_shift, basis_scale, u
                 )
                 lam = lambdas[step]
-                pull = _nearest_rotation(linear) - eye
+                pull = _nearest_rotation(linear)
+                for a in range(dim):
+                    pull[a, a] -= 1.0
                 solution = _fit(
                     design,
                     design_t,
@@ -460,9 +577,30 @@ def anneal(
                 for a in range(dim):
                     translation[a] = solution[a, n_gamma]
                     for c in range(dim):
-                        linear[a, c] = eye[a, c] + solution[c, n_gamma + 1 + a]
-        out_weights[start] = kernel_weights.T
-        out_linear[start] = linear
-        out_translation[start] = translation
-        out_warped[start] = warped
+                        linear[a, c] = (1.0 if a == c else 0.0) + solution[c, n_gamma + 1 + a]
+        for a in range(dim):
+            out_translation[start, a] = translation[a]
+            for c in range(dim):
+                out_linear[start, a, c] = linear[a, c]
+        for i in range(n):
+            for c in range(dim):
+                out_weights[start, i, c] = kernel_weights[c, i]
+                out_warped[start, i, c] = warped[i, c]
     return out_weights, out_linear, out_translation, out_warped, out_match
+
+
+@njit(cache=True, nogil=True)
+def _transposed(a):
+    out = np.empty((a.shape[1], a.shape[0]))
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            out[j, i] = a[i, j]
+    return out
+
+
+def anneal(*arguments):
+    """:func:`_anneal` with the bending matrix of `bending_root` (the argument before the
+    last) formed by BLAS as numba's matrix product forms it."""
+    *head, bending_root, design = arguments
+    bending = np.ascontiguousarray(_blas.dgemm(1.0, bending_root.T, bending_root.T, trans_b=1).T)
+    return _anneal(*head, bending_root, bending, design)

@@ -120,7 +120,8 @@ def env_steps_per_second(steps: int = 200, env_id: str = "tsmrpm/Straighten-v0")
     env = gymnasium.make(env_id)
     env.action_space.seed(0)
     env.reset(seed=0)
-    episodes, ticks, statuses = 0, 0, {}
+    episodes, ticks = 0, 0
+    statuses: dict[str, int] = {}
     started = time.perf_counter()
     for _ in range(steps):
         _, _, terminated, truncated, info = env.step(env.action_space.sample())

@@ -73,6 +73,56 @@ def test_3d_registrations_match_the_reference():
     _assert_same(*_both(source, target, RPMConfig()), source)
 
 
+def test_ropes_of_many_nodes_match_the_reference():
+    # From 48 unknowns on the normal matrix is formed by BLAS outside the compiled code.
+    rng = np.random.default_rng(6)
+    source = random_curve(rng, 60)
+    target = source @ rotation_2d(0.3).T + 0.003 * rng.normal(size=source.shape)
+    _assert_same(*_both(source, target, RPMConfig(rotation_starts=1)), source)
+
+
+def test_nearest_rotation_in_3d_is_the_svd_one():
+    from tsmrpm._compiled import _nearest_rotation
+
+    rng = np.random.default_rng(7)
+    for matrix in [*rng.normal(size=(20, 3, 3)), np.diag([1.0, 1.0, -1.0]), np.eye(3)]:
+        left, _, right = np.linalg.svd(matrix)
+        left[:, 2] *= np.sign(np.linalg.det(left @ right))
+        np.testing.assert_allclose(_nearest_rotation(matrix), left @ right, atol=1e-12)
+
+
+_FIRST_CALL = """
+import numpy as np
+from numba.core import event
+import tsmrpm
+source = np.column_stack([np.linspace(0.0, 0.4, 21), np.zeros(21)])
+with event.install_recorder("numba:compile") as recorder:
+    tsmrpm.tps_rpm(source, source[::-1] + 0.01)
+for _, compiled in recorder.buffer:
+    function = compiled.data["dispatcher"].py_func
+    print(function.__module__, function.__qualname__)
+"""
+
+
+def test_first_call_compiles_no_linear_algebra_or_error_messages_of_numba(tmp_path):
+    # The first registration on a machine compiles its kernels (issue: 45 s before, when they
+    # used numba's LAPACK bindings and array expressions with their shape-error messages).
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    listing = subprocess.run(
+        [sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True
+    ).stdout.split("\n")
+    compiled = {line.split()[0] for line in listing if line}
+    assert "tsmrpm._compiled" in compiled
+    assert not {
+        name for name in compiled if name.startswith(("numba.np.linalg", "numba.cpython.unicode"))
+    }
+    assert "raise_with_shape_context" not in " ".join(listing)
+
+
 def _stable(source, target, config):
     """Whether the reference itself keeps its match when the target moves by 1e-12."""
     reference = tps_rpm(source, target, dataclasses.replace(config, backend="numpy"))
