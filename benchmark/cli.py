@@ -69,6 +69,14 @@ def _trial_ids(args: argparse.Namespace, config) -> list[int]:
     return ids
 
 
+def default_out(name_or_path: str) -> Path:
+    """A run's folder when --out is not given: results/NAME, NAME the config's file name
+    without .toml ("paper" for the shipped paper config, "mine" for mine.toml)."""
+    from tsmrpm_bench import configs
+
+    return Path("results") / configs.resolve(name_or_path).stem
+
+
 def _load_config(name_or_path: str):
     """The config a --config names: a file, or a shipped config's name ("paper", "smoke")."""
     from tsmrpm_bench import configs
@@ -85,6 +93,8 @@ def _run(args: argparse.Namespace) -> int:
     from tsmrpm_bench.sweep import write_states
 
     config = _load_config(args.config)
+    if args.out is None:
+        args.out = default_out(args.config)
     ids = _trial_ids(args, config)
     if args.scheduler is not None and args.executor != "dask":
         raise UsageError("--scheduler needs --executor dask")
@@ -276,10 +286,21 @@ def _perf(args: argparse.Namespace) -> int:
     return 0
 
 
+class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
+    """Each option's default after its help, unless the help states it in words or there is
+    none to state (None, or off for a flag)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default in (None, False) or "(default" in text:
+            return text
+        return super()._get_help_string(action) or text
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tsmrpm-bench",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_DefaultsHelp,
         description="Benchmark of TPS-RPM and TSM-RPM trajectory transfer on a rope.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {tsmrpm.__version__}")
@@ -287,9 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     def add_command(name: str, **kwargs: Any) -> argparse.ArgumentParser:
         """A subcommand whose --help shows its defaults."""
-        return commands.add_parser(
-            name, formatter_class=argparse.ArgumentDefaultsHelpFormatter, **kwargs
-        )
+        return commands.add_parser(name, formatter_class=_DefaultsHelp, **kwargs)
 
     run = add_command(
         "run",
@@ -302,7 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--config", default=DEFAULT_CONFIG, help="a TOML file, or a shipped config's name"
     )
-    run.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
+    run.add_argument(
+        "--out", type=Path, help="output folder (default: results/NAME, NAME the config's name)"
+    )
     run.add_argument(
         "--workers",
         type=_at_most(MAX_WORKERS),
@@ -563,6 +584,16 @@ def main(argv: list[str] | None = None) -> int:
             message = what
         print(f"\ntsmrpm-bench: {message}", file=sys.stderr)
         return 143 if isinstance(cause, Terminated) else 130
+    except ModuleNotFoundError as error:
+        extra = EXTRA_OF_MODULE.get((error.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(
+            f"tsmrpm-bench: error: {args.command} needs the {extra} extra ({error.name} is "
+            f"not installed): pip install 'tsmrpm[{extra}]'",
+            file=sys.stderr,
+        )
+        return 2
     except EXPECTED_ERRORS as error:
         print(f"tsmrpm-bench: error: {error or type(error).__name__}", file=sys.stderr)
         return 2
@@ -583,6 +614,14 @@ class Terminated(KeyboardInterrupt):
 # What a command may fail with that is the user's or the machine's, not a bug: a config, a
 # folder, a file or a cluster that cannot be used (the project's errors subclass these).
 EXPECTED_ERRORS = (ValueError, RuntimeError, OSError)
+
+
+# The optional dependencies the commands import, by the extra that installs them.
+EXTRA_OF_MODULE = {
+    **dict.fromkeys(["pybullet", "pandas", "matplotlib", "PIL", "threadpoolctl"], "bench"),
+    **dict.fromkeys(["dask", "distributed"], "dask"),
+    "gymnasium": "gym",
+}
 
 
 def _raise_on_sigterm():

@@ -24,6 +24,7 @@ rows are reproduced bit for bit on one CPU, not across CPUs.
 from __future__ import annotations
 
 import math
+import warnings
 from contextlib import suppress
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -94,6 +95,17 @@ class Comparison:
         return not (self.only_a or self.only_b or self.differing)
 
 
+def _ks_pvalue(a_values, b_values) -> float:
+    """The two-sample Kolmogorov-Smirnov p: exact for small samples, the asymptotic one where
+    SciPy's exact computation fails (it then says so in a RuntimeWarning, which is not the
+    comparison's to print)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message="ks_2samp: Exact calculation unsuccessful", category=RuntimeWarning
+        )
+        return float(stats.ks_2samp(a_values, b_values).pvalue)
+
+
 def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
     """Compare the trials.csv of two run folders (or two trials.csv files); numeric cells
     within `rtol` of each other (relative) count as equal."""
@@ -135,7 +147,7 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
             difference = _paired([b - a for a, b in values])
             if column not in RATES and len(values) > 1:
                 a_values, b_values = zip(*values, strict=True)
-                ks_pvalue = float(stats.ks_2samp(a_values, b_values).pvalue)
+                ks_pvalue = _ks_pvalue(a_values, b_values)
                 difference = replace(difference, ks_pvalue=ks_pvalue)
             figures[method][label] = difference
     return Comparison(

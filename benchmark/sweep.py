@@ -16,6 +16,7 @@ is locked while the run writes it, and its metadata is written atomically (:mod:
 from __future__ import annotations
 
 import csv
+import io
 import multiprocessing
 import os
 import signal
@@ -56,17 +57,33 @@ def pool_broke(error: BaseException) -> bool:
 
 
 def write_states(config: BenchConfig, trial_ids: Iterable[int], out: Path) -> Path:
-    """`OUT/states.csv`: trial_id, the state's columns and the settings of every trial."""
+    """`OUT/states.csv`: trial_id, the state's columns and the settings of every trial.
+
+    FolderError where OUT holds another config's run: a folder holds one config's files."""
     out.mkdir(parents=True, exist_ok=True)
+    folder.check_resumable(out, config, folder.read_json(out / RUN), logged_rows(out / ROWS))
     path = out / STATES
-    columns = ["trial_id", *trial_columns(TASKS.get(config.task))]
-    with path.open("w", newline="") as file:
-        writer = csv.writer(file)
-        writer.writerow(columns)
-        for trial_id in trial_ids:
-            cells = identity(config.trial(trial_id))
-            writer.writerow([cells[column] for column in columns])
+    path.write_bytes(_states_listing(config, trial_ids))
     return path
+
+
+def _states_listing(config: BenchConfig, trial_ids: Iterable[int]) -> bytes:
+    columns = ["trial_id", *trial_columns(TASKS.get(config.task))]
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(columns)
+    for trial_id in trial_ids:
+        cells = identity(config.trial(trial_id))
+        writer.writerow([cells[column] for column in columns])
+    return text.getvalue().encode()
+
+
+def _drop_stale_states(out: Path, config: BenchConfig, trial_ids: list[int]) -> None:
+    """Remove a dry run's `states.csv` that lists other trials than this run's (another
+    config's, or another subset): it would stand beside rows it does not describe."""
+    path = out / STATES
+    if path.exists() and path.read_bytes() != _states_listing(config, trial_ids):
+        path.unlink()
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -182,6 +199,7 @@ def _sweep(
     previous = folder.read_json(out / RUN)
     if resume:
         folder.check_resumable(out, config, previous, logged_rows(rows_path))
+    _drop_stale_states(out, config, trial_ids)
     demo = load_or_record(out / DEMOS, config.task, config.demo_frames, config.simulation)
     columns = [column.name for column in columns_of(TASKS.get(config.task))]
     log = RowLog(rows_path, columns)  # first, so that a torn last line is gone before counting

@@ -52,8 +52,11 @@ def test_the_wheel_installs_only_the_project_s_own_top_level_names(wheel):
     assert any(r.startswith("pybullet") for r in bench)
 
 
-def test_the_library_alone_imports_and_registers_in_a_fresh_environment(wheel, tmp_path):
-    environment = tmp_path / "venv"
+@pytest.fixture(scope="module")
+def bare_python(wheel, tmp_path_factory) -> Path:
+    """The Python of a fresh environment holding the wheel without its extras: numpy, scipy
+    and numba (linked from this environment), nothing else (no pybullet, ...)."""
+    environment = tmp_path_factory.mktemp("bare") / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(environment)], check=True, timeout=300)
     python = environment / "bin" / "python"
     subprocess.run(
@@ -61,7 +64,6 @@ def test_the_library_alone_imports_and_registers_in_a_fresh_environment(wheel, t
         check=True,
         timeout=300,
     )
-    # numpy, scipy and numba from this environment, and nothing else of it (no pybullet, ...).
     site = Path(sysconfig.get_paths()["purelib"])
     target = Path(
         subprocess.run(
@@ -74,6 +76,11 @@ def test_the_library_alone_imports_and_registers_in_a_fresh_environment(wheel, t
     for entry in site.iterdir():
         if entry.name.split(".")[0].split("-")[0] in ("numpy", "scipy", "numba", "llvmlite"):
             (target / entry.name).symlink_to(entry)
+    return python
+
+
+def test_the_library_alone_imports_and_registers_in_a_fresh_environment(bare_python, tmp_path):
+    python = bare_python
     check = (
         "import importlib.util, sys\n"
         "import numpy as np, tsmrpm\n"
@@ -92,6 +99,30 @@ def test_the_library_alone_imports_and_registers_in_a_fresh_environment(wheel, t
 
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == __import__("tsmrpm").__version__
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["run", "--dry-run"],
+        ["report", "results/paper"],
+        ["show", "--trial", "11", "--png", "strip.png"],
+        ["reachability"],
+        ["perf"],
+    ],
+)
+def test_a_command_without_its_extra_says_which_to_install(bare_python, tmp_path, command):
+    script = bare_python.parent / "tsmrpm-bench"
+
+    result = subprocess.run(
+        [str(script), *command], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+
+    assert result.returncode == 2, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith(f"tsmrpm-bench: error: {command[0]} needs the bench extra")
+    assert "pip install 'tsmrpm[bench]'" in lines[0]
 
 
 def test_the_cli_runs_a_shipped_config_by_name_from_another_directory(tmp_path):

@@ -15,6 +15,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -268,15 +269,23 @@ print(imported - started, called - imported, time.perf_counter() - called)
 """
 
 
-def first_call_cost(runs: int = 2) -> dict:
-    """Seconds for `import tsmrpm` and for the first and a second `tps_rpm` in a fresh process;
-    the last of `runs` processes (the earlier ones leave the compiled kernels cached)."""
-    for _ in range(runs):
-        output = subprocess.run(
-            [sys.executable, "-c", _FIRST_CALL], capture_output=True, text=True, check=True
-        ).stdout
-    imported, first, second = (float(value) for value in output.split())
-    return {"import_s": imported, "first_call_s": first, "second_call_s": second}
+def first_call_cost() -> dict:
+    """Seconds for `import tsmrpm` and for the first and a second `tps_rpm` in a fresh
+    process: once on a machine that has never compiled the kernels (an empty numba cache,
+    as after `pip install`), then once more, loading what that process cached."""
+    figures = {}
+    with tempfile.TemporaryDirectory() as cache:
+        for prefix in ("cold_", ""):
+            output = subprocess.run(
+                [sys.executable, "-c", _FIRST_CALL],
+                capture_output=True,
+                text=True,
+                check=True,
+                env={**os.environ, "NUMBA_CACHE_DIR": cache},
+            ).stdout
+            imported, first, second = (float(value) for value in output.split())
+            figures[f"{prefix}first_call_s"] = first
+    return {"import_s": imported, **figures, "second_call_s": second}
 
 
 def run_perf(out_dir: Path, trials: int = 3, cases=CASES) -> dict:

@@ -74,3 +74,48 @@ def test_the_pybullet_banner_stays_off_stdout():
         timeout=120,
     )
     assert result.returncode == 0 and "pybullet build time" not in result.stdout
+
+
+def test_run_help_states_each_default_once_and_never_none(capsys):
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "(default: None)" not in out and "(default: False)" not in out
+    assert "(default: paper)" in out and "(default: results/NAME" in out
+    executor = out.split("--executor")[2].split("--scheduler")[0]
+    assert executor.count("default") == 1, executor
+
+
+def test_a_run_without_out_goes_to_results_and_the_config_s_name(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    mine = tmp_path / "mine.toml"
+    mine.write_text('[run]\ntask = "straighten"\nmethods = ["tps-rpm"]\ntrials = [3, 4]\n')
+
+    assert main(["run", "--config", "smoke", "--dry-run"]) == 0
+    assert main(["run", "--config", str(mine), "--dry-run"]) == 0
+
+    assert (tmp_path / "results" / "smoke" / "states.csv").exists()
+    assert (tmp_path / "results" / "mine" / "states.csv").exists()
+    assert not (tmp_path / "results" / "paper").exists()
+
+
+def test_a_folder_holds_one_config_s_files(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", "--config", "wind", "--limit", "3", "--out", str(out), "--dry-run"]) == 0
+    assert (out / "states.csv").exists()
+
+    # A run of another config into the folder: the dry run's listing does not stay beside it.
+    assert (
+        main(["run", "--config", "paper", "--limit", "1", "--out", str(out), "--workers", "1"]) == 0
+    )
+    assert not (out / "states.csv").exists() and (out / "trials.csv").exists()
+
+    # A dry run of another config into a folder holding a run is refused; of this one, not.
+    assert main(["run", "--config", "wind", "--out", str(out), "--dry-run"]) == 2
+    assert "another config" in capsys.readouterr().err
+    assert not (out / "states.csv").exists()
+    assert main(["run", "--config", "paper", "--limit", "1", "--out", str(out), "--dry-run"]) == 0
+    assert (out / "states.csv").exists()
+    # A resumed run of the same trials keeps that listing: it is this run's.
+    assert main(["run", "--config", "paper", "--limit", "1", "--out", str(out), "--resume"]) == 0
+    assert (out / "states.csv").exists()

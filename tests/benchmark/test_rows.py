@@ -110,3 +110,30 @@ def test_compare_says_when_the_runs_were_compiled_for_different_cpus(smoke_run, 
     # A trials.csv named alone is read beside its run.json.
     assert main(["compare", str(smoke_run[0] / "trials.csv"), str(other / "trials.csv")]) == 0
     assert "different CPUs" in capsys.readouterr().out
+
+
+def test_compare_of_small_runs_prints_no_scipy_warning(smoke_run, tmp_path):
+    # Five trials a hair apart: SciPy's exact KS computation fails there and warns.
+    import warnings
+
+    from tsmrpm_bench.compare import compare_runs
+
+    columns, rows = read_rows(smoke_run[0])
+    trials = sorted({row["trial_id"] for row in rows})[:5]
+    for name, scale in (("a", 1.0), ("b", 1.0 + 1e-9)):
+        (tmp_path / name).mkdir()
+        with (tmp_path / name / "trials.csv").open("w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=columns)
+            writer.writeheader()
+            for row in rows:
+                if row["trial_id"] in trials:
+                    if row["distortion_m2"]:
+                        row["distortion_m2"] = repr(scale * float(row["distortion_m2"]))
+                    writer.writerow(row)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        figures = compare_runs(tmp_path / "a", tmp_path / "b").figures
+
+    for method in figures:
+        assert 0.0 < figures[method]["distortion (1e-5 m^2)"].ks_pvalue <= 1.0
