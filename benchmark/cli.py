@@ -170,17 +170,22 @@ def _show(args: argparse.Namespace) -> int:
     import tempfile
 
     from tsmrpm_bench.methods import METHODS
-    from tsmrpm_bench.show import gui_unavailable, show
+    from tsmrpm_bench.show import gui_unavailable, run_of, show
 
     methods = tuple(m.strip() for m in args.method.split(",") if m.strip())
-    config = _load_config(args.config)
+    if args.run is not None and args.config is not None:
+        raise UsageError("give a run folder or --config, not both")
+    if args.run is not None:
+        config, run_demos = run_of(args.run)
+    else:
+        config, run_demos = _load_config(args.config or DEFAULT_CONFIG), None
     config.trial(args.trial)
     for method in methods:
         METHODS.get(method)
     if args.gui and (reason := gui_unavailable()):
         raise UsageError(reason)
     with tempfile.TemporaryDirectory() as scratch:
-        demos = args.demos or Path(scratch)
+        demos = args.demos or run_demos or Path(scratch)
         results = show(config, demos, args.trial, methods, args.gui, args.gif, args.png, args.view)
     for result in results:
         for key, value in result.row.as_dict().items():
@@ -382,10 +387,16 @@ def build_parser() -> argparse.ArgumentParser:
     show = add_command(
         "show",
         help="replay one trial in the GUI, or headless into a GIF or a PNG strip",
-        description="Run one trial of a config again and print its row.",
+        description=(
+            "Run one trial again and print its row: a trial of a run folder (with that run's "
+            "config and demonstration), or of a config."
+        ),
     )
     show.add_argument(
-        "--config", default=DEFAULT_CONFIG, help="a TOML file, or a shipped config's name"
+        "run", nargs="?", type=Path, help="a run's output folder (default: --config's trials)"
+    )
+    show.add_argument(
+        "--config", help=f"a TOML file, or a shipped config's name (default: {DEFAULT_CONFIG})"
     )
     show.add_argument("--trial", type=int, required=True, help="trial id")
     show.add_argument(

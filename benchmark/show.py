@@ -36,6 +36,26 @@ class Frame:
     gripper_distance_m: float
 
 
+def run_of(run: Path) -> tuple[BenchConfig, Path | None]:
+    """The config a run folder's run.json records, and its demonstrations' folder (None where
+    it has none); a clear error where `run` is not a run's folder or its config cannot load."""
+    from tsmrpm_bench.plugins import load_plugins
+    from tsmrpm_bench.run_folder import DEMOS, RUN, FolderError, read_json
+
+    if not (Path(run) / RUN).is_file():
+        raise FolderError(f"{run} is not a run folder: expected {Path(run) / RUN}")
+    info = read_json(Path(run) / RUN)
+    try:
+        config = BenchConfig.from_dict(info["config"])
+    except (TypeError, KeyError, ValueError) as error:
+        raise FolderError(
+            f"{Path(run) / RUN}: its config cannot be read by this version ({error})"
+        ) from None
+    load_plugins(config.plugins)
+    demos = Path(run) / DEMOS
+    return config, demos if (demos / f"{config.task}.npz").exists() else None
+
+
 def gui_unavailable() -> str | None:
     """Why the PyBullet GUI cannot open here (no display), or None if it may."""
     if sys.platform.startswith("linux") and not (
@@ -76,12 +96,10 @@ def show(
             raise RuntimeError(f"trial {trial_id} ended before a frame was rendered")
         results.append(result)
         panels.append(_annotated(frames, result))
-    if gif or png:
-        images = _side_by_side(panels)
-        if gif:
-            _save_gif(images, Path(gif), duration_ms=round(1e3 * FRAME_EVERY_S))
-        if png:
-            _save_strip(images, Path(png))
+    if gif:
+        _save_gif(_side_by_side(panels), Path(gif), duration_ms=round(1e3 * FRAME_EVERY_S))
+    if png:
+        _save_strip(panels, Path(png))
     return results
 
 
@@ -150,7 +168,14 @@ def _save_gif(images: list[np.ndarray], path: Path, duration_ms: int) -> None:
     frames[0].save(path, save_all=True, append_images=frames[1:], duration=duration_ms, loop=0)
 
 
-def _save_strip(images: list[np.ndarray], path: Path) -> None:
+def _save_strip(panels: list[list[np.ndarray]], path: Path) -> None:
+    """STRIP_FRAMES rows, each method's column spread over its own replay: a replay that
+    ended early (a severed rope) shows its own frames, not its last one held."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    picks = np.linspace(0, len(images) - 1, min(STRIP_FRAMES, len(images))).round().astype(int)
-    Image.fromarray(np.vstack([images[k] for k in picks])).save(path)
+    rows = min(STRIP_FRAMES, max(len(panel) for panel in panels))
+    columns = []
+    for panel in panels:
+        picks = np.linspace(0, len(panel) - 1, min(rows, len(panel))).round().astype(int)
+        blank = np.full_like(panel[0], 255)
+        columns.append([panel[k] for k in picks] + [blank] * (rows - len(picks)))
+    Image.fromarray(np.vstack([np.hstack(row) for row in zip(*columns, strict=True)])).save(path)
