@@ -6,6 +6,7 @@ Each function returns ``(path, caption)``; the captions go into report.md.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -34,15 +35,20 @@ STATE_LABELS = {
 }
 # Parameters that move the whole scene with the root: the arms' fixture moves too.
 ROOT_POSE_COLUMNS = ("p0_x_m", "p0_y_m", "theta0_deg")
+ROOT_POSE_NAMES = {"p0_x_m": "P0's x", "p0_y_m": "P0's y", "theta0_deg": "theta0"}
 STATE_COLUMNS = tuple(column.name for column in ROPE_STATE_COLUMNS)
 
 
-def row_figures(trials: pd.DataFrame, rope_length_m: float, figures: Path) -> list:
+def row_figures(
+    trials: pd.DataFrame, rope_length_m: float, figures: Path, shared_registration: bool = False
+) -> list:
     """The figures drawn from the rows alone (and, for rows of several observation settings,
-    the rates against them)."""
+    the rates against them). A sweep's figures draw each (method, setting) on its own.
+    `shared_registration`: whether every method of a trial plans from one registration and
+    registers nothing more (then their times differ only by their transfer)."""
     drawn = [
         by_parameter(trials, figures / "by_parameter.png"),
-        distributions(trials, figures / "distributions.png"),
+        distributions(trials, figures / "distributions.png", shared_registration),
         gripper_distance(trials, rope_length_m, figures / "gripper_distance.png"),
     ]
     if _observation_settings(trials) > 1:
@@ -56,6 +62,15 @@ def _observation_settings(trials: pd.DataFrame) -> int:
     return len(trials[["noise_std_m", "drop_fraction"]].drop_duplicates())
 
 
+OBSERVATION = ("noise_std_m", "drop_fraction")  # the swept keys by_observation's axes draw
+
+
+def _n_text(sizes: pd.Series) -> str:
+    """'12', or '2..6' where the points hold different counts of trials."""
+    low, high = int(sizes.min()), int(sizes.max())
+    return f"{low}" if low == high else f"{low}..{high}"
+
+
 def by_observation(trials: pd.DataFrame, path: Path):
     """Overstretch rate (Wilson intervals) and median distortion (IQR band) against the noise,
     per method, a column per drop fraction."""
@@ -65,7 +80,7 @@ def by_observation(trials: pd.DataFrame, path: Path):
         constrained_layout=True,
     )  # fmt: skip
     for drop, (top, bottom) in zip(drops, axes.T, strict=True):
-        for method, group in _methods(trials[trials["drop_fraction"] == drop]):
+        for label, style, group in _series(trials[trials["drop_fraction"] == drop], OBSERVATION):
             by = group.groupby("noise_std_m")
             counts = by["overstretched"].agg(lambda s: int(s.fillna(False).sum()))
             sizes = by.size()
@@ -74,13 +89,13 @@ def by_observation(trials: pd.DataFrame, path: Path):
             rate = 100 * counts / sizes
             top.errorbar(
                 noise_mm, rate, yerr=[rate - 100 * bounds[:, 0], 100 * bounds[:, 1] - rate],
-                marker="o", capsize=3, label=method_label(method),
+                capsize=3, label=f"{label} (n = {_n_text(sizes)})", **style,
             )  # fmt: skip
             ok = group[group["status"] == "ok"].groupby("noise_std_m")["distortion_m2"]
             if len(ok):
                 median, q1, q3 = (1e5 * ok.quantile(q) for q in (0.5, 0.25, 0.75))
-                bottom.plot(1e3 * median.index, median, marker="o", label=method_label(method))
-                bottom.fill_between(1e3 * median.index, q1, q3, alpha=0.2)
+                bottom.plot(1e3 * median.index, median, label=label, **style)
+                bottom.fill_between(1e3 * median.index, q1, q3, alpha=0.2, color=style["color"])
         _style(top, f"{100 * drop:.0f}% of points dropped", "noise sd (mm)", "overstretched (%)")
         _style(bottom, "", "noise sd (mm)", r"distortion ($10^{-5}$ m$^2$), ok trials")
         bottom.set_yscale("log")
@@ -90,9 +105,9 @@ def by_observation(trials: pd.DataFrame, path: Path):
     caption = (
         "Overstretch rate with 95% Wilson intervals (top) and median distortion of the trials "
         "that ran ok with its interquartile band (bottom) against the observation's Gaussian "
-        "noise, per method, one column per fraction of dropped points. Every setting of a "
-        "state sees the same random draws, scaled."
-    )
+        "noise, per method, one column per fraction of dropped points; n in the legend is the "
+        "trials per point. Every setting of a state sees the same random draws, scaled."
+    ) + _swept_text(trials, OBSERVATION)
     return _save(fig, path), caption
 
 
@@ -100,57 +115,125 @@ def _methods(trials: pd.DataFrame):
     return trials.groupby("method", sort=False)
 
 
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+LINESTYLES = ("-", "--", ":", "-.")
+
+
+def _settings(trials: pd.DataFrame) -> pd.Series:
+    """Each row's swept setting ("noise_std_m=0.002; lam0=0.5"; "" without a sweep)."""
+    if "setting" not in trials:
+        return pd.Series("", index=trials.index)
+    return trials["setting"].fillna("").astype(str)
+
+
+def _without(setting: str, keys: tuple[str, ...]) -> str:
+    """`setting` without the swept `keys` ("noise_std_m=0.002; lam0=0.5" -> "lam0=0.5")."""
+    parts = [part for part in setting.split("; ") if part and part.split("=", 1)[0] not in keys]
+    return "; ".join(parts)
+
+
+def _series(trials: pd.DataFrame, drop: tuple[str, ...] = ()):
+    """(label, style, rows) per method and swept setting (but the swept `drop` keys, which a
+    figure draws as an axis), in the rows' order: a method's colour, a setting's marker and
+    line style, the setting in the label."""
+    settings = _settings(trials).map(lambda setting: _without(setting, drop))
+    methods = list(dict.fromkeys(trials["method"]))
+    values = list(dict.fromkeys(settings))
+    for (method, setting), group in trials.assign(_setting=settings).groupby(
+        ["method", "_setting"], sort=False
+    ):
+        m, k = methods.index(method), values.index(setting)
+        style = {
+            "color": f"C{m % 10}",
+            "marker": MARKERS[k % len(MARKERS)],
+            "linestyle": LINESTYLES[k % len(LINESTYLES)],
+        }
+        label = method_label(method) + (f", {setting}" if setting else "")
+        yield label, style, group.drop(columns="_setting")
+
+
+def _swept_text(trials: pd.DataFrame, drop: tuple[str, ...] = ()) -> str:
+    """' One line per method and swept setting (the setting in the legend).' for a sweep."""
+    if len(set(_settings(trials).map(lambda setting: _without(setting, drop)))) < 2:
+        return ""
+    return " One line per method and swept setting (the setting in the legend)."
+
+
 def by_parameter(trials: pd.DataFrame, path: Path):
     fig, axes = plt.subplots(
         2, len(STATE_COLUMNS), figsize=(19, 7.5), sharey="row", constrained_layout=True
     )
+    flat_columns: list[str] = []
+    uneven_columns: list[str] = []
     for column, (top, bottom) in zip(STATE_COLUMNS, axes.T, strict=True):
-        for method, group in _methods(trials):
+        counts_per_point, flat = [], True
+        for label, style, group in _series(trials):
             by = group.groupby(column)
             counts = by["overstretched"].agg(lambda s: int(s.fillna(False).sum()))
             sizes = by.size()
+            counts_per_point.append(sizes)
             bounds = np.array([wilson_interval(c, n) for c, n in zip(counts, sizes, strict=True)])
             rate = 100 * counts / sizes
+            flat = flat and bool(np.allclose(rate, rate.iloc[0]))
             top.errorbar(
                 rate.index,
                 rate,
                 yerr=np.clip([rate - 100 * bounds[:, 0], 100 * bounds[:, 1] - rate], 0, None),
-                marker="o",
                 capsize=3,
-                label=method_label(method),
+                label=label,
+                **style,
             )
             ok = group[group["status"] == "ok"]
             quartiles = 1e5 * ok.groupby(column)["distortion_m2"].quantile([0.25, 0.5, 0.75])
             quartiles = quartiles.unstack()
             if len(quartiles):
-                bottom.plot(quartiles.index, quartiles[0.5], marker="o", label=method_label(method))
-                bottom.fill_between(quartiles.index, quartiles[0.25], quartiles[0.75], alpha=0.2)
-        n_text = f"n = {int(sizes.min())}" + (
-            f"..{int(sizes.max())}" if sizes.max() != sizes.min() else ""
-        )
-        flat = (
-            "\n(flat: the arms' fixture moves with the root)" if column in ROOT_POSE_COLUMNS else ""
-        )
-        _style(top, f"{n_text} trials per point{flat}", STATE_LABELS[column], "overstretched (%)")
+                bottom.plot(quartiles.index, quartiles[0.5], label=label, **style)
+                bottom.fill_between(
+                    quartiles.index,
+                    quartiles[0.25],
+                    quartiles[0.75],
+                    alpha=0.2,
+                    color=style["color"],
+                )
+        n_text = f"n = {_n_text(pd.concat(counts_per_point))}"
+        if column in ROOT_POSE_COLUMNS and trials[column].nunique() > 1:
+            (flat_columns if flat else uneven_columns).append(column)
+        note = "\n(flat: the arms' fixture moves with the root)" if column in flat_columns else ""
+        _style(top, f"{n_text} trials per point{note}", STATE_LABELS[column], "overstretched (%)")
         _style(bottom, "", STATE_LABELS[column], r"distortion ($10^{-5}$ m$^2$)")
         bottom.set_yscale("log")
     for panel in (axes[0, 0], axes[1, 0]):
         if panel.get_legend_handles_labels()[0]:  # no distortion line when no trial ran ok
-            panel.legend()
+            panel.legend(fontsize=8)
     fig.suptitle(
         "Overstretch rate (95% Wilson intervals) and median distortion (band: IQR) by each "
         "state parameter"
     )
     caption = (
         "Overstretch rate with 95% Wilson intervals (top) and median distortion with its "
-        "interquartile band (bottom) per value of each state parameter. P0 and theta0 are "
-        "flat because the arms stand on a fixture that moves with the root: only the rope's "
-        "shape (L0, theta_c) changes a plan relative to the root."
+        "interquartile band (bottom) per value of each state parameter; n is the trials per "
+        "point of each line. The arms stand on a fixture that moves with the root, so P0 and "
+        "theta0 move the whole scene and only the rope's shape (L0, theta_c) changes a plan "
+        "relative to the root"
+        + (f"; the rates are flat in {_names(flat_columns)}" if flat_columns else "")
+        + (
+            f"; over this run's trials the rates are not flat in {_names(uneven_columns)}"
+            if uneven_columns
+            else ""
+        )
+        + "."
+        + _swept_text(trials)
     )
     return _save(fig, path), caption
 
 
-def distributions(trials: pd.DataFrame, path: Path):
+def _names(columns: list[str]) -> str:
+    return _and_names([ROOT_POSE_NAMES[column] for column in columns])
+
+
+def distributions(trials: pd.DataFrame, path: Path, shared_registration: bool = False):
+    """Histograms of the distortions and the registration times; `shared_registration`:
+    whether the methods of a trial plan from one registration and register nothing more."""
     fig, axes = plt.subplots(2, 2, figsize=(12, 8.5), constrained_layout=True)
     ok = trials[trials["status"] == "ok"]
     measures = [
@@ -162,55 +245,88 @@ def distributions(trials: pd.DataFrame, path: Path):
         positive = values[values > 0]
         if len(positive):
             bins = np.logspace(np.log10(positive.min()), np.log10(positive.max()) + 1e-9, 50)
-            for method, group in _methods(ok):
+            for label, style, group in _series(ok):
+                drawn = group[column][group[column] > 0]
                 ax.hist(
-                    1e5 * group[column][group[column] > 0],
+                    1e5 * drawn,
                     bins=1e5 * bins,
                     alpha=0.6,
-                    label=f"{method_label(method)} (n = {int((group[column] > 0).sum())})",
+                    color=style["color"],
+                    histtype="stepfilled" if style["linestyle"] == "-" else "step",
+                    linestyle=style["linestyle"],
+                    label=f"{label} (n = {len(drawn)})",
                 )
             ax.set_xscale("log")
-            ax.legend()
+            ax.legend(fontsize=8)
         _style(
             ax, f"Shape distortion: {title}", r"distortion ($10^{-5}$ m$^2$, log scale)", "trials"
         )
-    shared = trials.groupby("trial_id")["registration_s"].min().dropna()
-    names = " and ".join(method_label(m) for m in dict.fromkeys(trials["method"]))
-    axes[1, 0].hist(1e3 * shared, bins=50, color="gray")
-    _style(
-        axes[1, 0], f"Registration time per state, shared by {names}", "registration (ms)", "states"
+    fastest = trials.groupby("trial_id")["registration_s"].min().dropna()
+    names = _and_names([method_label(m) for m in dict.fromkeys(trials["method"])])
+    axes[1, 0].hist(1e3 * fastest, bins=50, color="gray")
+    unit = "trial" if len(set(_settings(trials))) > 1 else "state"
+    title = (
+        f"Registration time per {unit}, shared by {names}"
+        if shared_registration
+        else f"Registration time of each {unit}'s fastest method"
     )
+    _style(axes[1, 0], f"{title} (n = {len(fastest)})", "registration (ms)", f"{unit}s")
     excess = trials["registration_s"] - trials.groupby("trial_id")["registration_s"].transform(
         "min"
     )
-    for method, group in _methods(trials.assign(excess_ms=1e3 * excess)):
-        axes[1, 1].hist(group["excess_ms"].dropna(), bins=50, alpha=0.6, label=method_label(method))
-    axes[1, 1].legend()
+    for label, style, group in _series(trials.assign(excess_ms=1e3 * excess)):
+        drawn = group["excess_ms"].dropna()
+        axes[1, 1].hist(
+            drawn,
+            bins=50,
+            alpha=0.6,
+            color=style["color"],
+            histtype="stepfilled" if style["linestyle"] == "-" else "step",
+            linestyle=style["linestyle"],
+            label=f"{label} (n = {len(drawn)})",
+        )
+    axes[1, 1].legend(fontsize=8)
     _style(
         axes[1, 1],
-        "What differs: each method's time above the state's fastest",
-        "registration + transfer - the state's fastest (ms)",
+        "What differs: each method's time above the " + unit + "'s fastest",
+        f"registration + transfer - the {unit}'s fastest (ms)",
         "trials",
     )
+    if shared_registration:
+        bottom = (
+            f"Bottom: the methods share one registration per {unit}, so its time is one "
+            f"distribution (left, the {unit}'s fastest method: the registration plus the "
+            f"smallest transfer); what differs between {names} is their transfer (right)."
+        )
+    else:
+        bottom = (
+            f"Bottom: the registration time of each {unit}'s fastest method (left) and each "
+            "method's time above it (right); not every method here plans from one shared "
+            "registration alone, so what differs is more than their transfer."
+        )
     caption = (
-        f"Top: distortion per trial, with the run's registration settings and with the paper's "
-        f"plain algorithm. Bottom: the methods share one registration per state, so its time is "
-        f"one distribution (left, the state's fastest method: the registration plus the "
-        f"smallest transfer); what differs between {names} is their transfer (right)."
+        "Top: distortion per trial, with the run's registration settings (a sweep's first "
+        f"listed) and with the paper's plain algorithm. {bottom}" + _swept_text(trials)
     )
     return _save(fig, path), caption
 
 
+def _and_names(names: list[str]) -> str:
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
 def gripper_distance(trials: pd.DataFrame, rope_length_m: float, path: Path):
     fig, ax = plt.subplots(figsize=(8, 4.8), constrained_layout=True)
-    for method, group in _methods(trials):
+    for label, style, group in _series(trials):
         values = np.sort(group["max_gripper_distance_m"].dropna().to_numpy())
         if len(values):
             ax.step(
                 100 * values,
                 np.arange(1, len(values) + 1) / len(values),
                 where="post",
-                label=f"{method_label(method)} (n = {len(values)})",
+                color=style["color"],
+                linestyle=style["linestyle"],
+                label=f"{label} (n = {len(values)})",
             )
     ax.axvline(
         100 * rope_length_m, color="k", ls="--", label=f"rope length ({100 * rope_length_m:g} cm)"
@@ -225,41 +341,83 @@ def gripper_distance(trials: pd.DataFrame, rope_length_m: float, path: Path):
     caption = (
         "Empirical distribution of each plan's largest gripper distance; right of the dashed "
         "rope length the plan overstretches the rope (the paper's criterion)."
-    )
+    ) + _swept_text(trials)
     return _save(fig, path), caption
 
 
+@dataclass(frozen=True)
+class Showcase:
+    """The trial the report replays, and why it is the one: `why` completes "the trial
+    ..." ("in which TPS-RPM overstretched and severed the rope, ...")."""
+
+    trial_id: int
+    why: str
+
+
 def showcase_trial(trials: pd.DataFrame, method: str = "tps-rpm") -> int | None:
-    """The typical failure: a state every method ran ok in which `method` (else the first
+    """The id of :func:`showcase`'s trial; None if there is none."""
+    shown = showcase(trials, method)
+    return None if shown is None else shown.trial_id
+
+
+def showcase(trials: pd.DataFrame, method: str = "tps-rpm") -> Showcase | None:
+    """The typical failure: a trial every method ran ok in which `method` (else the first
     method that ever overstretched) overstretched and severed the rope, the one whose largest
     gripper distance is nearest the median of its overstretched trials; else an overstretched
-    one; where no plan overstretched, the same among the severed ones; else the first state
+    one; where no plan overstretched, the same among the severed ones; else the first trial
     every method ran ok; None if there is none."""
     ok = trials.groupby("trial_id")["status"].agg(lambda s: bool((s == "ok").all()))
     candidates = set(ok[ok].index)
     if not candidates:
         return None
+    failure = "overstretched"
     stretched = trials[trials["overstretched"].fillna(False).astype(bool)]
     if stretched.empty:  # no plan overstretched: the failure is a rope that severed anyway
+        failure = "severed"
         stretched = trials[trials["severed"].fillna(False).astype(bool)]
     if method not in set(stretched["method"]) and len(stretched):
         method = stretched["method"].iloc[0]
     stretched = stretched[(stretched["method"] == method) & stretched["trial_id"].isin(candidates)]
     if stretched.empty:
-        return int(min(candidates))
+        return Showcase(
+            int(min(candidates)),
+            "with the smallest id that every method ran ok, no method having "
+            + ("overstretched or severed the rope" if failure == "severed" else failure)
+            + " in one",
+        )
     median = stretched["max_gripper_distance_m"].median()
     severed = stretched[stretched["severed"].fillna(False).astype(bool)]
     pool = severed if len(severed) else stretched
     nearest = (pool["max_gripper_distance_m"] - median).abs().sort_values(kind="stable")
-    return int(pool.loc[nearest.index[0], "trial_id"])
+    label = method_label(method)
+    outcome = {
+        "overstretched": "overstretched and severed" if len(severed) else "overstretched",
+        "severed": "severed",
+    }[failure]
+    return Showcase(
+        int(pool.loc[nearest.index[0], "trial_id"]),
+        f"in which the {label} plan {outcome} the rope, its largest gripper distance "
+        f"nearest the median of the {failure} {label} trials",
+    )
 
 
 def trial_figures(
-    trial_id: int, methods: list[str], config: BenchConfig, demo: Demonstration, figures: Path
+    trial_id: int,
+    methods: list[str],
+    config: BenchConfig,
+    demo: Demonstration,
+    figures: Path,
+    why: str = "",
 ) -> list:
-    """Replay the trial with each method; its frames, tangent graphs and final renders."""
+    """Replay the trial with each method; its frames, tangent graphs and final renders. `why`
+    says why it is shown (:class:`Showcase`)."""
     replays, images = {}, {}
     trial = config.trial(trial_id)
+    name = f"State {trial.state_index}"
+    if trial.setting or trial.trial_id != trial.state_index:
+        name = f"Trial {trial_id} (state {trial.state_index}" + (
+            f", {trial.setting})" if trial.setting else ")"
+        )
     target = root_view_target(trial.state.root_pose, config.simulation.rope.length_m)
     with Scene(config.simulation) as scene:
         for method in methods:
@@ -273,59 +431,84 @@ def trial_figures(
     test = next(iter(replays.values())).observed[0].nodes
     fixtures = (task.fixtures(training, config.simulation), task.fixtures(test, config.simulation))
     return [
-        trial_frames(trial_id, demo, replays, figures / "trial.png", fixtures),
-        tangent_graphs(trial_id, demo, replays, figures / "tangent_graphs.png"),
-        final_renders(trial_id, images, replays, figures / "final_shapes.png"),
+        trial_frames(name, demo, replays, figures / "trial.png", fixtures, why),
+        tangent_graphs(name, demo, replays, figures / "tangent_graphs.png"),
+        final_renders(name, images, replays, figures / "final_shapes.png"),
     ]
 
 
 def trial_frames(
-    trial_id: int,
+    name: str,
     demo: Demonstration,
     replays: dict,
     path: Path,
     fixtures: tuple[tuple[Cylinder, ...], tuple[Cylinder, ...]] = ((), ()),
+    why: str = "",
 ):
     """The training and each method's trial frame by frame, with the task's fixtures
-    (`fixtures`: the training scene's and the trial's)."""
+    (`fixtures`: the training scene's and the trial's), on shared axes fitted to what is
+    drawn. `name` names the trial ("State 1111"), `why` says why it is shown."""
     panels = 1 + len(replays)
+    drawn = [demo.nodes.reshape(-1, demo.nodes.shape[-1]), demo.tcp_positions, demo.final_nodes]
+    for run in replays.values():
+        execution = run.execution
+        drawn += [execution.frame_nodes.reshape(-1, execution.frame_nodes.shape[-1])]
+        drawn += [execution.final_nodes, run.plan.motions[0].waypoints]
+        drawn += [run.observed[0].observation.points]
+    for fixture in (*fixtures[0], *fixtures[1]):
+        centre, radius = np.array([fixture.x_m, fixture.y_m]), fixture.radius_m
+        drawn += [np.stack([centre - radius, centre + radius])]
+    points = np.concatenate([np.asarray(p)[:, :2] for p in drawn])
+    low, high = points.min(axis=0), points.max(axis=0)
+    pad = 0.05 * max(float(np.max(high - low)), 0.05)
+    low, high = low - pad, high + pad
+    width = 4.2  # inches per panel; the height follows the data's aspect
+    height = width * (high[1] - low[1]) / (high[0] - low[0])
     fig, axes = plt.subplots(
-        1, panels, figsize=(5 * panels, 5.4), sharex=True, sharey=True, constrained_layout=True
+        1,
+        panels,
+        figsize=(width * panels, min(height, 2 * width) + 1.1),
+        sharex=True,
+        sharey=True,
+        constrained_layout=True,
     )
     for ax, shown in zip(axes, [fixtures[0]] + [fixtures[1]] * len(replays), strict=True):
         for fixture in shown:
             ax.add_patch(plt.Circle((fixture.x_m, fixture.y_m), fixture.radius_m, color="tab:blue"))
     _draw_frames(axes[0], demo.nodes, demo.tcp_positions, demo.final_nodes)
-    axes[0].set_title("Training (demonstration)")
+    axes[0].set_title("Training (demonstration)", fontsize=10)
     for ax, (method, run) in zip(axes[1:], replays.items(), strict=True):
         execution, row = run.execution, run.row
         waypoints = run.plan.motions[0].waypoints
         _draw_frames(ax, execution.frame_nodes, waypoints, execution.final_nodes)
-        ax.plot(*run.observed[0].observation.points.T, "k:", lw=1, label="observed rope")
+        ax.plot(*run.observed[0].observation.points[:, :2].T, "k:", lw=1, label="observed rope")
         if row.severed:
             where = waypoints[min(row.severed_frame, len(waypoints) - 1), :2]
             ax.plot(*where, "kX", ms=12, label=f"severed (towards waypoint {row.severed_frame})")
         ax.set_title(
             f"{method_label(method)}: largest gripper distance "
             f"{100 * row.max_gripper_distance_m:.1f} cm"
-            + ("\nthe rope severed" if row.severed else "\nthe rope held")
+            + ("\nthe rope severed" if row.severed else "\nthe rope held"),
+            fontsize=10,
         )
     for ax in axes:
+        ax.set_xlim(low[0], high[0])
+        ax.set_ylim(low[1], high[1])
         ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("x (m)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("y (m)")
     axes[1].legend(loc="best", fontsize=8)
     fig.suptitle(
-        f"State {trial_id}: the rope at the frames (red, darker later), the gripper's "
-        "waypoints (green)"
+        f"{name}: the rope at the frames (red, darker later), the gripper's waypoints (green)"
     )
+    labels = [method_label(method) for method in replays]
     caption = (
-        f"State {trial_id}, the typical failure: a TPS-RPM plan whose largest gripper distance is "
-        "near the median of the overstretched TPS-RPM trials, beside TSM-RPM's on the same rope; "
-        "shared axes, world frame; X marks where the rope severed."
+        f"{name}, the trial {why or 'shown'}: the training and "
+        f"{_and_names(labels)} on the same rope; shared axes, world frame; X marks where the "
+        "rope severed."
     )
-    return _save(fig, path), caption
+    return _save(fig, path, tight=True), caption
 
 
 def _draw_frames(ax, frames: np.ndarray, gripper: np.ndarray, final: np.ndarray) -> None:
@@ -341,13 +524,13 @@ def _draw_frames(ax, frames: np.ndarray, gripper: np.ndarray, final: np.ndarray)
     ax.plot(gripper[:, 0], gripper[:, 1], "g.-", lw=1.5, label="gripper waypoints")
 
 
-def tangent_graphs(trial_id: int, demo: Demonstration, replays: dict, path: Path):
+def tangent_graphs(name: str, demo: Demonstration, replays: dict, path: Path):
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.6), sharey=True, constrained_layout=True)
     first = next(iter(replays.values()))
     heading = float(first.row.theta0_deg)
     curves = {
         "training": (demo.nodes[0, :, :2], 0.0),
-        f"test (state {trial_id})": (first.observed[0].observation.points, heading),
+        f"test ({name[0].lower()}{name[1:]})": (first.observed[0].observation.points, heading),
     }
     for label, (curve, offset) in curves.items():
         arc, angle = _tangent_graph(curve)
@@ -369,7 +552,7 @@ def tangent_graphs(trial_id: int, demo: Demonstration, replays: dict, path: Path
     return _save(fig, path), caption
 
 
-def final_renders(trial_id: int, images: dict, replays: dict, path: Path):
+def final_renders(name: str, images: dict, replays: dict, path: Path):
     fig, axes = plt.subplots(
         1, len(images), figsize=(4.2 * len(images), 4.6), constrained_layout=True
     )
@@ -383,7 +566,7 @@ def final_renders(trial_id: int, images: dict, replays: dict, path: Path):
             + f", distortion {1e5 * row.distortion_m2:.2f}e-5 m$^2$",
             fontsize=10,
         )
-    fig.suptitle(f"State {trial_id}: the final rope from above, the same view for every method")
+    fig.suptitle(f"{name}: the final rope from above, the same view for every method")
     caption = "The simulated scene at the end of each trial, rendered from above with one camera."
     return _save(fig, path), caption
 
@@ -402,7 +585,11 @@ def _style(ax, title: str, xlabel: str, ylabel: str) -> None:
     ax.grid(alpha=0.3)
 
 
-def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=110)
+def _save(fig, path: Path, tight: bool = False) -> Path:
+    """Save `fig` at 110 dpi (`tight`: cropped to what is drawn, with a small pad)."""
+    if tight:
+        fig.savefig(path, dpi=110, bbox_inches="tight", pad_inches=0.08)
+    else:
+        fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

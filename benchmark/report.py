@@ -75,9 +75,13 @@ TABLE_NOTE = (
     "that ran ok; median [IQR] gives the quartiles. Distortion is the objective of Eq. (1) "
     "registering the demonstration's final shape onto the trial's (root frames, 1e-5 m^2): "
     "ours with the run's registration settings, the paper's measure with the plain algorithm "
-    "(no affine regularisation, one start), the measure the paper's row uses. The methods "
-    "share one registration per state, so their registration times differ only by their "
-    "transfer."
+    "(no affine regularisation, one start), the measure the paper's row uses."
+)
+# A sweep's distortion measures with the first listed registration settings (config.py).
+SWEPT_MEASURE = (
+    "ours with the run's registration settings",
+    "ours with the first listed of the run's swept registration settings (one measure across "
+    "the sweep)",
 )
 GENERIC_NOTE = (
     "Rates are the share of a method's trials with a 95% Wilson interval in brackets and the "
@@ -185,8 +189,8 @@ def table1(
     """Per method (and swept setting): n, registration time (ms), and each score the task
     summarises: a "spread" score's mean, sd, median and quartiles over the trials that ran
     ok, a "rate" score's count and rate over all trials with a 95% Wilson interval; the ok
-    rate and the trials per status; then the paper's rows if `with_paper`. `task` defaults to
-    `straighten`."""
+    rate and the trials per status; then the paper's rows of the run's methods if
+    `with_paper`. `task` defaults to `straighten`."""
     task = task or TASKS.get("straighten")
     statuses = sorted(set(trials["status"]) | {"ok"})
     rows = []
@@ -212,7 +216,10 @@ def table1(
         row.update(_rate_cells("ok", group["status"] == "ok"))
         row.update({f"status_{s}": int((group["status"] == s).sum()) for s in statuses})
         rows.append(row)
+    ran = set(trials["method"])
     for method, paper in PAPER_TABLE.items() if with_paper else ():
+        if method not in ran:
+            continue
         low, high = wilson_interval(paper["overstretched"], PAPER_TRIALS)
         rows.append(
             {
@@ -274,9 +281,13 @@ def _median_iqr(row: pd.Series, prefix: str, scale: float, digits: int) -> str:
 
 
 def table1_markdown(
-    table: pd.DataFrame, task: Task | None = None, provenance: dict | None = None
+    table: pd.DataFrame,
+    task: Task | None = None,
+    provenance: dict | None = None,
+    conditions: Conditions | None = None,
 ) -> str:
-    """The table as Markdown, its note under it, and the run's provenance if given."""
+    """The table as Markdown, its notes under it (what its figures are, how the run differs
+    from the paper's `conditions`), and the run's provenance if given."""
     task = task or TASKS.get("straighten")
     scores = [c for c in _summarised(task) if f"{c.name}_mean" in table or c.name in table]
     status_columns = [c for c in table if c.startswith("status_") and c != "status_ok"]
@@ -315,38 +326,330 @@ def table1_markdown(
         if swept:
             cells.insert(1, "" if pd.isna(row.get("setting")) else row["setting"])
         lines.append("| " + " | ".join(cells) + " |")
-    notes = [TABLE_NOTE if task.scores == PAPER_SCORES else GENERIC_NOTE]
-    ours = table[table["source"] == "this run"]
-    subset = not ours["states_of_grid"].str.startswith(f"{PAPER_TRIALS} of").all()
-    if len(ours) and (table["source"] == "paper").any() and subset:
-        notes.append(
-            f"This run is a subset ({ours['states_of_grid'].iloc[0]} states of the grid); "
-            f"the paper's rows are over all {PAPER_TRIALS}."
-        )
+    notes = _table_notes(table, task, conditions or Conditions(), provenance)
     if provenance:
         notes.append(provenance_line(provenance))
     return "\n".join(lines) + "\n\n" + "\n\n".join(notes) + "\n"
 
 
-def provenance(out: Path, info: dict, trials: pd.DataFrame, partial: bool) -> dict:
-    """Where the rows come from: the run's commit, config, dates, machine and n, and the
-    commit that wrote the report."""
-    config = info.get("config")
+# --- the run's conditions against the paper's ---------------------------------------------
+
+PAPER_METHODS = tuple(PAPER_TABLE)
+# The config file's names of the keys BenchConfig.to_dict writes otherwise.
+_CONFIG_KEYS = {
+    "task": "run.task",
+    "methods": "run.methods",
+    "seed": "run.seed",
+    "plugins": "run.plugins",
+    "trials": "run.trials",
+    "demo_frames": "demonstration.frames",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Conditions:
+    """How a run ran, against configs/paper.toml.
+
+    Attributes
+    ----------
+    differences : tuple of str
+        Every setting of the run's config that differs from the paper config's, as
+        "observation.noise_std_m = 0.003 (paper.toml: 0.0)"; the subset of states is not one
+        (the table's states column and its note give it).
+    paper_left_out : str
+        Why the paper's published rows are not shown ("" where the run's conditions are the
+        paper's and they are).
+    registration_note : str
+        What the methods' registration times hold, true of this run.
+    swept_registration : bool
+        Whether registration settings are swept (the distortion then measures with the
+        first listed ones).
+    shared_registration : bool
+        Whether every method of a trial plans from one shared registration and registers
+        nothing more, so that their registration times differ only by their transfer.
+    """
+
+    differences: tuple[str, ...] = ()
+    paper_left_out: str = ""
+    registration_note: str = ""
+    swept_registration: bool = False
+    shared_registration: bool = False
+
+
+def paper_config() -> BenchConfig:
+    """configs/paper.toml, the config of the paper's Table I."""
+    from tsmrpm_bench import configs
+    from tsmrpm_bench.config import load_config
+
+    return load_config(Path(configs.__file__).parent / "paper.toml")
+
+
+def run_conditions(config: BenchConfig | None, trials: pd.DataFrame) -> Conditions:
+    """The run's `config` (run.json's; None where the folder has none) against the paper's,
+    with the rows it wrote."""
+    task = str(trials["task"].iloc[0])
+    if config is None:
+        reason = (
+            "the folder has no run.json to say how the run ran"
+            if task == "straighten"
+            else f"the paper's Table I is of the straighten task, not {task}"
+        )
+        return Conditions(
+            differences=("unknown: the folder has no readable run.json",),
+            paper_left_out=f"The paper's rows are left out: {reason}.",
+            registration_note=_registration_note(None, trials),
+        )
+    paper = paper_config()
+    reasons = _paper_differences(config, paper)
+    if not set(PAPER_METHODS) & set(trials["method"]):
+        reasons.append(f"it runs neither {' nor '.join(map(method_label, PAPER_METHODS))}")
+    note = _registration_note(config, trials)
+    differences = config_differences(config, paper)
+    if reasons and config.trials is not None:  # else the table's subset note says it
+        differences.insert(
+            0, f"run.trials = {len(config.trials)} of the {len(config.states)} states"
+        )
+    return Conditions(
+        differences=tuple(differences),
+        paper_left_out=f"The paper's rows are left out: {'; '.join(reasons)}." if reasons else "",
+        registration_note=note,
+        shared_registration=note.startswith("The methods share one registration"),
+        swept_registration=any(key.startswith("registration.") for key, _ in config.sweep),
+    )
+
+
+def _paper_differences(config: BenchConfig, paper: BenchConfig) -> list[str]:
+    """Why the run's conditions are not those of the paper's Table I (none where they are)."""
+    if config.task != paper.task:
+        return [f"the paper's Table I is of the {paper.task} task, not {config.task}"]
+    reasons = []
+    swept = {key.split(".", 1)[0] for key, _ in config.sweep}
+    if config.observation != paper.observation or "observation" in swept:
+        reasons.append("its observations are not the paper's exact rope nodes")
+    if not _states_within(config.grid, paper.grid):
+        reasons.append("its grid has states outside the paper's")
+    if config.registration != paper.registration or "registration" in swept:
+        reasons.append("its registration settings are not the paper's")
+    changed = [
+        name
+        for name in PAPER_METHODS
+        if name in config.methods
+        and (
+            _changed_method_settings(config, name)
+            or any(key.startswith(f"methods.{name}.") for key, _ in config.sweep)
+        )
+    ]
+    if changed:
+        reasons.append(
+            f"its {' and '.join(map(method_label, changed))} settings are not the paper's"
+        )
+    if config.simulation != paper.simulation:
+        reasons.append("its simulation settings are not the paper's")
+    if config.demo_frames != paper.demo_frames:
+        reasons.append(
+            f"its demonstration has {config.demo_frames} frames, not {paper.demo_frames}"
+        )
+    return reasons
+
+
+def _states_within(grid, paper_grid) -> bool:
+    """Whether every state of `grid` is a state of `paper_grid` (each axis a subset)."""
+    return all(
+        all(np.isclose(value, getattr(paper_grid, axis.name)).any() for value in values)
+        for axis in dataclasses.fields(grid)
+        for values in [getattr(grid, axis.name)]
+    )
+
+
+def _changed_method_settings(config: BenchConfig, name: str) -> dict:
+    """The [methods.NAME] settings of `config` that differ from the method's defaults."""
+    method = METHODS.get(name)
+    return {
+        key: value
+        for key, value in dict(config.method_settings).get(name, ())
+        if value != getattr(method, key)
+    }
+
+
+def config_differences(config: BenchConfig, paper: BenchConfig) -> list[str]:
+    """Every setting of `config` that differs from `paper`'s, as text ("key = value
+    (paper.toml: value)"); a swept setting as its list of values; the subset of trials
+    is not one."""
+    ours, theirs = _flat(config.to_dict()), _flat(paper.to_dict())
+    ours.pop("run.trials", None)
+    theirs.pop("run.trials", None)
+    for key, values in config.sweep:
+        if not key.startswith("methods."):
+            ours[key] = list(values)
+    swept = dict(config.sweep)
+    texts = [
+        f"{key} {'swept over' if key in swept else '='} {_value_text(ours.get(key))} "
+        f"(paper.toml: {_value_text(theirs.get(key))})"
+        for key in dict.fromkeys([*ours, *theirs])
+        if ours.get(key) != theirs.get(key)
+    ]
+    for name in config.methods:
+        changed = _changed_method_settings(config, name)
+        for key, value in changed.items():
+            if f"methods.{name}.{key}" not in swept:
+                default = getattr(METHODS.get(name), key)
+                texts.append(
+                    f"methods.{name}.{key} = {_value_text(value)} (the method's default: "
+                    f"{_value_text(default)})"
+                )
+    for key, values in swept.items():
+        if key.startswith("methods."):
+            name, field = key.removeprefix("methods.").rsplit(".", 1)
+            default = getattr(METHODS.get(name), field)
+            texts.append(
+                f"{key} swept over {_value_text(list(values))} (the method's default: "
+                f"{_value_text(default)})"
+            )
+    return texts
+
+
+def _flat(data: dict, prefix: str = "") -> dict:
+    """`data` (a config's to_dict) as {"section.key": value}, in the config file's names."""
+    flat: dict = {}
+    for key, value in data.items():
+        if key in ("method_settings", "sweep"):
+            continue
+        if isinstance(value, dict):
+            flat.update(_flat(value, f"{prefix}{key}."))
+        elif prefix:
+            flat[f"{prefix}{key}"] = value
+        else:  # the [run] and [demonstration] keys, else the observation model's settings
+            flat[_CONFIG_KEYS.get(key, f"observation.{key}")] = value
+    return flat
+
+
+def _value_text(value) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_value_text(v) for v in value) + "]"
+    return str(value)
+
+
+def _registration_note(config: BenchConfig | None, trials: pd.DataFrame) -> str:
+    """What each method's registration time holds, from the methods' declared registrations
+    (the config's; without one, the general rule) and whether the observations are exact."""
+    rule = "Each method's registration time is the registration it plans from plus its own transfer"
+    if config is None:
+        return rule + "."
+    unit = "trial" if config.sweep else "state"
+    first = config.trial(int(trials["trial_id"].iloc[0]))
+    shared: dict = {}
+    for method in first.methods:
+        request = method.registration()
+        shared.setdefault(request if request is not None else method.name, []).append(method)
+    exact = config.observation == type(config.observation)() and not any(
+        key.startswith("observation.") for key, _ in config.sweep
+    )
+    own = [m.name for m in first.methods if m.registration() is None]
+    if exact and len(shared) == 1 and len(first.methods) > 1 and not own:
+        return (
+            f"The methods share one registration per {unit}, so their registration times "
+            "differ only by their transfer."
+        )
+    parts = []
+    for key, methods in shared.items():
+        labels = _and([method_label(m.name) for m in methods])
+        if len(methods) > 1 and key not in own:
+            parts.append(f"{labels} share one registration per {unit}")
+        else:
+            parts.append(f"{labels} registers on its own")
+    again = [
+        method_label(m.name)
+        for m in first.methods
+        if getattr(m, "known_length", False) and m.registration() is not None
+    ]
+    text = f"{rule}: {'; '.join(parts)}"
+    if again and not exact:
+        one = len(again) == 1
+        text += (
+            f"; {_and(again)} register{'s' if one else ''} again where noise or dropped points "
+            "make the observed curve differ from the rope of known length, so "
+            f"{'its time holds' if one else 'their times hold'} a second registration"
+        )
+    elif len(shared) < len(first.methods):
+        text += ", so the times of the methods that share one differ only by their transfer"
+    return text + "."
+
+
+def _and(words: list[str]) -> str:
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
+
+
+def _table_notes(
+    table: pd.DataFrame, task: Task, conditions: Conditions, provenance: dict | None
+) -> list[str]:
+    """The table's notes, each true of the run: what its figures are, what a registration
+    time holds, how the run differs from configs/paper.toml, and why the paper's rows are
+    left out or what part of the paper's states the run covers."""
+    if task.scores == PAPER_SCORES:
+        note = TABLE_NOTE.replace(*SWEPT_MEASURE) if conditions.swept_registration else TABLE_NOTE
+    else:
+        note = GENERIC_NOTE
+    notes = [f"{note} {conditions.registration_note}".rstrip()]
+    if conditions.differences:
+        notes.append(
+            "This run differs from configs/paper.toml in: "
+            + "; ".join(conditions.differences)
+            + "."
+        )
+    if conditions.paper_left_out:
+        notes.append(conditions.paper_left_out)
+    ours = table[table["source"] == "this run"]
+    states = int(provenance["states"]) if provenance else None
+    if len(ours) and (table["source"] == "paper").any() and states != PAPER_TRIALS:
+        covered = f"{states} of {PAPER_TRIALS} states" if states else "part"
+        settings = int(provenance["settings"]) if provenance else 1
+        trials = (
+            f", {provenance['trials']} trials: each state under {settings} settings"
+            if provenance and settings > 1
+            else ""
+        )
+        notes.append(
+            f"This run is a subset ({covered} of the paper's grid{trials}); the paper's rows "
+            f"are over all {PAPER_TRIALS}."
+        )
+    return notes
+
+
+def provenance(
+    out: Path,
+    info: dict,
+    trials: pd.DataFrame,
+    partial: bool,
+    config: BenchConfig | None = None,
+) -> dict:
+    """Where the rows come from: the run's commit, config, dates, machine, its counts of
+    states, settings, trials and rows, and the commit that wrote the report."""
+    states = (
+        (trials["trial_id"] % len(config.states)).nunique()
+        if config is not None
+        else trials.groupby(_settings_of(trials))["trial_id"].nunique().max()
+    )
+    settings = _settings_of(trials).nunique()
+    config_data = info.get("config")
     machine = info.get("machine", {})
     return {
         "run_folder": str(out),
         "run_commit": info.get("git_commit", ""),
         "run_uncommitted_changes": info.get("git_uncommitted_changes", ""),
-        "config": shipped_config_name(config) or "custom",
+        "config": shipped_config_name(config_data) or "custom",
         "config_id": info.get("config_id", ""),
-        "task": (config or {}).get("task", ""),
+        "task": (config_data or {}).get("task", ""),
         "run_started": info.get("first_started", info.get("started", "")),
         "run_finished": info.get("finished", ""),
         "machine": f"{machine.get('platform', '?')}, {machine.get('cpu_count', '?')} cores, "
         f"{info.get('workers', '?')} workers",
         "versions": ", ".join(f"{k} {v}" for k, v in info.get("versions", {}).items()),
-        "states": int(trials["trial_id"].nunique()),
-        "trials": len(trials),
+        "states": int(states),
+        "settings": int(settings),
+        "trials": int(trials["trial_id"].nunique()),
+        "rows": len(trials),
         "partial": partial,
         "report_commit": git_commit(),
         "report_written": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -357,11 +660,27 @@ def provenance_line(info: dict) -> str:
     partial = " PARTIAL (an unfinished run)." if info["partial"] else ""
     return (
         f"Run at commit {info['run_commit'][:10] or '?'} with config {info['config']} "
-        f"(config_id {info['config_id']}), task {info['task']}, {info['states']} states, "
-        f"{info['trials']} trials; started {info['run_started']}, finished "
-        f"{info['run_finished'] or '-'}; {info['machine']}; {info['versions']}. Report "
-        f"written {info['report_written']} at commit {info['report_commit'][:10] or '?'}." + partial
+        f"(config_id {info['config_id']}), task {info['task']}, {_counts_text(info)}; started "
+        f"{info['run_started']}, finished {info['run_finished'] or '-'}; {info['machine']}; "
+        f"{info['versions']}. Report written {info['report_written']} at commit "
+        f"{info['report_commit'][:10] or '?'}." + partial
     )
+
+
+def _counts_text(info: dict) -> str:
+    """'24 states, 48 rows', or '6 states under 2 settings: 12 trials, 36 rows'."""
+    settings = int(info.get("settings", 1))
+    if settings == 1:
+        return f"{info['states']} states, {info['rows']} rows"
+    return (
+        f"{info['states']} states under {settings} settings: {info['trials']} trials, "
+        f"{info['rows']} rows"
+    )
+
+
+def _settings_of(trials: pd.DataFrame) -> pd.Series:
+    """Each row's swept setting ("" without a sweep)."""
+    return trials["setting"].fillna("") if "setting" in trials else pd.Series("", trials.index)
 
 
 def shipped_config_name(config: dict | None) -> str | None:
@@ -531,14 +850,15 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
 
     task = _task(str(trials["task"].iloc[0]))
     rope_length_m = (config.simulation.rope if config else RopeConfig()).length_m
-    with_paper = task.name == "straighten"
+    conditions = run_conditions(config, trials)
+    with_paper = not conditions.paper_left_out
     grid_states = len(config.states) if config else PAPER_TRIALS
     table = table1(trials, task, with_paper, grid_states)
-    source = provenance(out, info, trials, partial)
+    source = provenance(out, info, trials, partial, config)
     for key, value in source.items():
         table[key] = value
     table.to_csv(scratch / "table1.csv", index=False)
-    markdown = table1_markdown(table, task, source)
+    markdown = table1_markdown(table, task, source, conditions)
     (scratch / "table1.md").write_text(markdown)
     names = ["table1.csv", "table1.md"]
     if config is not None:
@@ -553,8 +873,8 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
             "own, which its table summarises."
         )
     else:
-        drawn = plots.row_figures(trials, rope_length_m, figures)
-        showcase = plots.showcase_trial(trials)
+        drawn = plots.row_figures(trials, rope_length_m, figures, conditions.shared_registration)
+        showcase = plots.showcase(trials)
         if config is None or demo is None:
             notes.append(
                 "The trial figures need the run's run.json and demos/; this folder lacks them."
@@ -565,9 +885,9 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
             notes.append(f"No trial is replayed: methods {', '.join(unknown)} are not registered.")
         else:
             methods = list(dict.fromkeys(trials["method"]))
-            drawn += plots.trial_figures(showcase, methods, config, demo, figures)
-    if not with_paper:
-        notes.append(f"The paper's Table I is for the straighten task, not {task.name}.")
+            drawn += plots.trial_figures(
+                showcase.trial_id, methods, config, demo, figures, showcase.why
+            )
     report = ["# Benchmark report" + (" (partial)" if partial else ""), ""]
     report += [f"- {line}" for line in summary_lines(trials, task)] + [""]
     report += ["## Table I", "", markdown]

@@ -1,6 +1,7 @@
 """`tsmrpm-bench report` and `show` on the smoke run's output (real files, real replays)."""
 
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -168,3 +169,151 @@ def test_show_writes_a_gif_and_a_png_and_prints_the_row(smoke_run, tmp_path, cap
 def test_show_refuses_a_trial_outside_the_grid(capsys):
     assert main(["show", "--config", str(SMOKE), "--trial", "7350"]) == 2
     assert "trial_id" in capsys.readouterr().err
+
+
+# --- a custom run: noise, drops, a swept registration setting and a plug-in method ------
+
+CUSTOM_STATES = (11, 234, 1111, 2121, 3700, 5555)
+CLAMPED = Path(__file__).parent / "plugins" / "clamped_tps.py"
+
+
+@pytest.fixture(scope="module")
+def custom_report(smoke_run, tmp_path_factory):
+    """A run of 6 states, noisy observations with drops, lam0 swept over 2 values and a
+    plug-in method beside the paper's two, reported."""
+    folder = tmp_path_factory.mktemp("custom")
+    config = folder / "custom.toml"
+    config.write_text(
+        f"[run]\ntrials = {list(CUSTOM_STATES)}\n"
+        'methods = ["tps-rpm", "tsm-rpm", "tps-rpm-clamped"]\n'
+        f'plugins = ["{CLAMPED}"]\n'
+        "[observation]\nnoise_std_m = 0.003\ndrop_fraction = 0.1\n"
+        "[registration]\nlam0 = [1.0, 0.5]\n"
+    )
+    out = folder / "out"
+    shutil.copytree(smoke_run[0] / "demos", out / "demos")  # the same demonstration settings
+    assert main(["run", "--config", str(config), "--out", str(out), "--workers", "2"]) == 0
+    assert main(["report", str(out)]) == 0
+    return out
+
+
+def test_a_custom_report_states_every_setting_that_differs_from_the_paper(custom_report):
+    for name in ("table1.md", "report.md"):
+        text = (custom_report / name).read_text()
+        assert "differs from configs/paper.toml in:" in text
+        assert "observation.noise_std_m = 0.003 (paper.toml: 0.0)" in text
+        assert "observation.drop_fraction = 0.1 (paper.toml: 0.0)" in text
+        assert "registration.lam0 swept over [1.0, 0.5] (paper.toml: 1.0)" in text
+        assert "run.methods = [tps-rpm, tsm-rpm, tps-rpm-clamped]" in text
+        assert f"run.plugins = [{CLAMPED}]" in text
+        assert "run.trials = 6 of the 7350 states" in text
+
+
+def test_a_custom_report_leaves_out_the_paper_rows_and_says_why(custom_report):
+    table = pd.read_csv(custom_report / "table1.csv")
+    assert set(table["source"]) == {"this run"}
+    markdown = (custom_report / "table1.md").read_text()
+    assert "(3968/7350)" not in markdown and "| paper |" not in markdown
+    assert (
+        "The paper's rows are left out: its observations are not the paper's exact rope nodes; "
+        "its registration settings are not the paper's." in markdown
+    )
+    assert "subset" not in markdown
+
+
+def test_a_custom_report_counts_its_states_and_trials(custom_report):
+    table = pd.read_csv(custom_report / "table1.csv")
+    assert (table["states"] == 6).all() and (table["settings"] == 2).all()
+    assert (table["trials"] == 12).all() and (table["rows"] == 36).all()
+    assert (table["n"] == 6).all()  # per method and setting
+    assert (table["states_of_grid"] == "6 of 7350").all()
+    for name in ("table1.md", "report.md"):
+        text = (custom_report / name).read_text()
+        assert "6 states under 2 settings: 12 trials, 36 rows" in text
+
+
+def test_a_custom_report_says_what_its_registration_times_hold(custom_report):
+    markdown = (custom_report / "table1.md").read_text()
+    assert "differ only by their transfer" not in markdown
+    assert "TPS-RPM, TSM-RPM and TPS-RPM (clamped) share one registration per trial" in markdown
+    assert "TSM-RPM registers again where noise or dropped points" in markdown
+    assert "first listed of the run's swept registration settings" in markdown
+    report = (custom_report / "report.md").read_text()
+    assert "what differs is more than their transfer" in report
+    assert "what differs between" not in report
+
+
+def test_the_paper_config_keeps_the_paper_rows_and_its_note():
+    from tsmrpm_bench.config import parse_config
+    from tsmrpm_bench.report import TABLE_NOTE, paper_config, run_conditions
+
+    trials = pd.DataFrame({"trial_id": [0, 0], "task": "straighten", "method": list(PAPER_TABLE)})
+    paper = run_conditions(paper_config(), trials)
+    assert paper.differences == () and paper.paper_left_out == "" and paper.shared_registration
+    assert paper.registration_note == (
+        "The methods share one registration per state, so their registration times differ "
+        "only by their transfer."
+    )
+    assert TABLE_NOTE.endswith("the measure the paper's row uses.")
+    # A subset of the paper's grid keeps the rows; a seed is stated but changes no node.
+    subgrid = run_conditions(
+        parse_config({"grid": {"l0_m": [0.1, 0.3]}, "run": {"seed": 3}}), trials
+    )
+    assert subgrid.paper_left_out == ""
+    assert "run.seed = 3 (paper.toml: 0)" in subgrid.differences
+    assert "grid.l0_m = [0.1, 0.3] (paper.toml: [0.1, 0.14, 0.18, 0.22, 0.26, 0.3])" in (
+        subgrid.differences
+    )
+    anchored = parse_config({"methods": {"tps-rpm": {"anchored": True}}})
+    left_out = run_conditions(anchored, trials)
+    assert left_out.paper_left_out == (
+        "The paper's rows are left out: its TPS-RPM settings are not the paper's."
+    )
+    assert "methods.tps-rpm.anchored = True (the method's default: False)" in left_out.differences
+    outside = run_conditions(parse_config({"grid": {"l0_m": [0.12]}}), trials)
+    assert "its grid has states outside the paper's" in outside.paper_left_out
+
+
+def _drawn_figures(monkeypatch, draw):
+    """The matplotlib figures `draw()` saves, kept open to read their legends and titles."""
+    from tsmrpm_bench import figures
+
+    kept = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path, tight=False: kept.append(fig) or path)
+    draw(figures)
+    return kept
+
+
+def test_a_sweeps_figures_draw_each_setting_with_its_own_n(custom_report, monkeypatch, tmp_path):
+    trials = pd.read_csv(custom_report / "trials.csv")
+    by_parameter, distributions, gripper = _drawn_figures(
+        monkeypatch, lambda figures: figures.row_figures(trials, 0.4, tmp_path)
+    )
+    labels = {text.get_text() for text in by_parameter.axes[0].get_legend().get_texts()}
+    assert labels == {
+        f"{label}, lam0={lam0}"
+        for label in ("TPS-RPM", "TSM-RPM", "TPS-RPM (clamped)")
+        for lam0 in (1.0, 0.5)
+    }
+    for ax, column in zip(by_parameter.axes[:5], ("p0_x_m", "p0_y_m", "theta0_deg"), strict=False):
+        sizes = trials.groupby(["method", "setting", column]).size()
+        low, high = sizes.min(), sizes.max()
+        assert ax.get_title().startswith(f"n = {low}" + (f"..{high}" if high != low else ""))
+    ecdf = {text.get_text() for text in gripper.axes[0].get_legend().get_texts()}
+    assert "TSM-RPM, lam0=0.5 (n = 6)" in ecdf and "TPS-RPM, lam0=1.0 (n = 6)" in ecdf
+    histogram = {text.get_text() for text in distributions.axes[3].get_legend().get_texts()}
+    assert "TPS-RPM (clamped), lam0=0.5 (n = 6)" in histogram
+    assert "One line per method and swept setting" in (custom_report / "report.md").read_text()
+
+
+def test_the_trial_figure_has_no_wide_empty_margin(custom_report):
+    with Image.open(custom_report / "figures" / "trial.png") as image:
+        pixels = np.asarray(image.convert("L"))
+    blank = (pixels > 250).all(axis=1)  # rows with nothing drawn
+    longest, run = 0, 0
+    for row in blank:
+        run = run + 1 if row else 0
+        longest = max(longest, run)
+    assert longest < 0.1 * len(pixels)
+    columns = (pixels > 250).all(axis=0)
+    assert columns[: int(0.05 * len(columns))].sum() < 0.02 * len(columns)
