@@ -15,6 +15,7 @@ from tsmrpm.rotations import orthogonalize
 from tsmrpm.rpm import Registration, RPMConfig, tps_rpm
 from tsmrpm.shape import StretchCheck, shape_distortion, shape_rms_distance, stretch_check
 from tsmrpm.tps import TPS, fit_tps
+from tsmrpm.trace import polyline_distance, trace_rope
 from tsmrpm.transfer import TPSTransfer, tps_transfer
 from tsmrpm.tsm import TSMTransfer, resample_curve, tsm_transfer, unit_tangents
 
@@ -34,6 +35,7 @@ __all__ = [
     "cpd_transfer",
     "fit_tps",
     "orthogonalize",
+    "polyline_distance",
     "resample_curve",
     "shape_distortion",
     "shape_rms_distance",
@@ -41,6 +43,7 @@ __all__ = [
     "tps_rpm",
     "tps_rpm_many",
     "tps_transfer",
+    "trace_rope",
     "tsm_transfer",
     "unit_tangents",
 ]
