@@ -6,7 +6,7 @@ annealing (see RPMConfig.backend). Non-rigid Coherent Point Drift (Myronenko and
 2010) is an alternative registration with the same trajectory transfer (cpd, cpd_transfer).
 """
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 from tsmrpm.cpd import CPDConfig, CPDRegistration, CPDTransform, cpd
 from tsmrpm.cpd_transfer import CPDTransfer, cpd_transfer

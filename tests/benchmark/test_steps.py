@@ -61,9 +61,8 @@ def test_report_builds_its_table_from_the_task_scores(two_step_run, capsys):
     table = (two_step_run / "table1.md").read_text()
     assert "middle error (mm), mean ± sd" in table and "severed" in table
     assert "overstretched" not in table and "| paper |" not in table
-    assert (
-        "The paper's Table I is for the straighten task" in (two_step_run / "report.md").read_text()
-    )
+    report = (two_step_run / "report.md").read_text()
+    assert "the paper's Table I is of the straighten task, not pull-middle" in report
     assert "`middle_error_m`" in (two_step_run / "README.md").read_text()
 
 
