@@ -52,6 +52,7 @@ nav:
       - The perception study: studies/perception.md
       - Table I with CPD: studies/cpd.md
       - Winding at scale: studies/winding.md
+      - Through a depth camera: studies/camera.md
   - Costs: costs.md
   - Running on Dask: dask.md
   - Gymnasium environments: gym.md

@@ -207,6 +207,8 @@ def _compare(args: argparse.Namespace) -> int:
 def _registration_quality(args: argparse.Namespace) -> int:
     if args.clouds:
         return _cloud_quality(args)
+    if args.observed:
+        return _observed_quality(args)
     from tsmrpm_bench.diagnostics.registration_quality import measure, summarize
 
     variants = args.variant or ["default", "root-anchored"]
@@ -224,6 +226,24 @@ def _registration_quality(args: argparse.Namespace) -> int:
     rows.to_csv(args.out / "registrations.csv", index=False)
     summary.to_csv(args.out / "summary.csv")
     print(summary.T.to_string(float_format=lambda value: f"{value:.4f}"))
+    print(f"wrote {args.out / 'registrations.csv'} and {args.out / 'summary.csv'}")
+    return 0
+
+
+def _observed_quality(args: argparse.Namespace) -> int:
+    from tsmrpm_bench.diagnostics.registration_quality import measure_observed
+
+    config = _load_config(args.config)
+    ids = config.trial_ids()[:: args.every]
+    print(f"registering onto what {len(ids)} trials of {args.config} observe", file=sys.stderr)
+    rows = measure_observed(config, ids)
+    summary = rows.groupby(["setting", "target"], sort=False).agg(
+        trials=("good", "size"), good=("good", "mean"), points=("points", "median")
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows.to_csv(args.out / "registrations.csv", index=False)
+    summary.to_csv(args.out / "summary.csv")
+    print(summary.to_string(float_format=lambda value: f"{value:.4f}"))
     print(f"wrote {args.out / 'registrations.csv'} and {args.out / 'summary.csv'}")
     return 0
 
@@ -476,6 +496,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     quality.add_argument(
         "--cases", type=_positive, default=100, help="clouds per family with --clouds"
+    )
+    quality.add_argument(
+        "--observed",
+        action="store_true",
+        help="register onto what the config's trials observe instead (a camera's cloud, and "
+        "the rope traced in it), every --every-th of its trials, per setting",
     )
     quality.set_defaults(handler=_registration_quality)
 

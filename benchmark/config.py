@@ -7,7 +7,9 @@ A config has the sections below; every key is optional and defaults to the paper
                  Python files, relative to the config, that register methods or tasks)
 [grid]           p0_x_m, p0_y_m, theta0_deg, l0_m, theta_c_deg: a list, or {start, stop, step}
 [demonstration]  frames
-[observation]    noise_std_m, drop_fraction
+[observation]    noise_std_m, drop_fraction; or model = "camera" with depth_noise, voxel_m
+                 and [observation.camera] placement ("overhead", "oblique"; or position and
+                 target, in the root frame), width, height, fov_deg
 [registration]   the fields of tsmrpm.RPMConfig
 [simulation]     the fields of sim.config.SimConfig; [simulation.rope] those of RopeConfig
 [methods.NAME]   a method's own fields (e.g. [methods.tps-rpm] anchored = true)
@@ -32,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tsmrpm_bench.camera import CameraObservation
 from tsmrpm_bench.grid import StateGrid
 from tsmrpm_bench.methods import METHODS
 from tsmrpm_bench.plugins import PluginError, load_plugins
@@ -159,6 +162,8 @@ class BenchConfig:
         top level; `method_settings` and `sweep` only where there are some."""
         data = _plain(dataclasses.asdict(self))
         data.update(data.pop("observation"))
+        if type(self.observation) is not TASKS.get(self.task).observation_model:
+            data["observation_model"] = _MODEL_NAMES[type(self.observation)]
         for optional in ("method_settings", "sweep"):
             if not data[optional]:
                 del data[optional]
@@ -182,8 +187,10 @@ class BenchConfig:
         rope = RopeConfig(**simulation.pop("rope"))
         for name in ("root_arm_base", "free_arm_base"):
             simulation[name] = tuple(simulation[name])
-        model = TASKS.get(data["task"]).observation_model
-        observation = model(**{f.name: data[f.name] for f in dataclasses.fields(model)
+        model = OBSERVATION_MODELS.get(
+            data.get("observation_model", ""), TASKS.get(data["task"]).observation_model
+        )
+        observation = model(**{f.name: _tupled(data[f.name]) for f in dataclasses.fields(model)
                                if f.name in data})  # fmt: skip
         return cls(
             task=data["task"],
@@ -204,11 +211,21 @@ class BenchConfig:
         )
 
 
+def _tupled(value):
+    """A list from JSON as the tuple a frozen record holds (a camera's position)."""
+    return tuple(value) if isinstance(value, list) else value
+
+
+# The observation models a config may name ([observation] model = ...).
+OBSERVATION_MODELS: dict[str, type] = {"nodes": NodeObservation, "camera": CameraObservation}
+_MODEL_NAMES = {model: name for name, model in OBSERVATION_MODELS.items()}
+_CAMERA_KEYS = {"placement", "width", "height", "fov_deg", "position", "target"}
+
 _SECTIONS = {
     "run": {"task", "methods", "seed", "trials", "plugins"},
     "grid": {"p0_x_m", "p0_y_m", "theta0_deg", "l0_m", "theta_c_deg"},
     "demonstration": {"frames"},
-    "observation": {"noise_std_m", "drop_fraction"},
+    "observation": {"model", "noise_std_m", "drop_fraction", "depth_noise", "voxel_m", "camera"},
     "registration": {f.name for f in dataclasses.fields(RPMConfig)},
     "simulation": {f.name for f in dataclasses.fields(SimConfig)},
     "methods": None,  # a table per method: its own fields (checked by `_methods`)
@@ -237,7 +254,8 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
     plugins = _plugins(data.get("run", {}), source, base or Path.cwd())
     run = _run(data.get("run", {}), source)
     sweep: list = []
-    observation = _swept("observation", data.get("observation", {}), source, sweep)
+    model, table = _observation_model(data.get("observation", {}), source)
+    observation = _swept("observation", table, source, sweep, model)
     registration = _swept("registration", data.get("registration", {}), source, sweep)
     method_settings = _methods(
         data.get("methods", {}), run.get("methods", BenchConfig.methods), source, sweep
@@ -247,7 +265,7 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
         plugins=plugins,
         grid=grid,
         **_demonstration(data.get("demonstration", {}), source),
-        observation=NodeObservation(**_observation(observation, source)),
+        observation=_model_settings(model, observation, source),
         registration=_dataclass(RPMConfig, registration, source, "registration"),
         simulation=simulation,
         method_settings=method_settings,
@@ -276,14 +294,14 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
     return config
 
 
-def _swept(section: str, table: dict, source: str, sweep: list) -> dict:
+def _swept(section: str, table: dict, source: str, sweep: list, model=None) -> dict:
     """`table` with each list of values replaced by its first; the lists of several values,
     each value checked on its own, appended to `sweep` as ("section.key", values)."""
     scalars = _first_values(table)
 
     def check(key, item):
         if section == "observation":
-            return _observation({key: item}, source)[key]
+            return getattr(_model_settings(model, {**scalars, key: item}, source), key)
         # beside the section's other settings (their first values)
         return getattr(_dataclass(RPMConfig, {**scalars, key: item}, source, section), key)
 
@@ -434,6 +452,55 @@ def _demonstration(demo: dict, source: str) -> dict[str, Any]:
         return {}
     frames = _integer(demo["frames"], source, "demonstration.frames", 2, MAX_DEMO_FRAMES)
     return {"demo_frames": frames}
+
+
+def _observation_model(table: dict, source: str) -> tuple[type, dict]:
+    """The [observation] model and its settings, flat: [observation.camera]'s keys as the
+    camera model's fields (its `placement` as `camera`, `position` and `target` as tuples)."""
+    table = dict(table)
+    name = table.pop("model", "nodes")
+    if name not in OBSERVATION_MODELS:
+        raise ConfigError(
+            f"{source}: observation.model must be one of {', '.join(OBSERVATION_MODELS)}, "
+            f"got {name!r}"
+        )
+    model = OBSERVATION_MODELS[name]
+    fields = {f.name for f in dataclasses.fields(model)}
+    camera = table.pop("camera", None)
+    if camera is not None:
+        if model is not CameraObservation or not isinstance(camera, dict):
+            raise ConfigError(f"{source}: [observation.camera] needs observation.model = 'camera'")
+        for key, value in camera.items():
+            if key not in _CAMERA_KEYS:
+                raise ConfigError(f"{source}: unknown key '{key}' in [observation.camera]")
+            if key in ("position", "target"):
+                if not (isinstance(value, list) and len(value) == 3
+                        and all(isinstance(v, int | float) for v in value)):  # fmt: skip
+                    raise ConfigError(
+                        f"{source}: observation.camera.{key} must be [x, y, z] in metres"
+                    )
+                value = tuple(float(v) for v in value)
+            table["camera" if key == "placement" else key] = value
+        if "position" in table and "camera" not in table:
+            table["camera"] = "custom"
+    for key in table:
+        if key not in fields:
+            raise ConfigError(
+                f"{source}: observation.{key} is not a setting of the {name} observation "
+                f"(its settings: {', '.join(sorted(fields))})"
+            )
+    return model, table
+
+
+def _model_settings(model, table: dict, source: str):
+    """The observation model with `table`'s settings; ConfigError naming the one that is
+    out of range."""
+    if model is NodeObservation or model is None:
+        return NodeObservation(**_observation(table, source))
+    try:
+        return model(**table)
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"{source}: [observation]: {error}") from None
 
 
 def _observation(observation: dict, source: str) -> dict[str, Any]:

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from tsmrpm_bench.methods import register_method, tangent_plan, warped_plan
+from tsmrpm_bench.methods import register_method, tangent_plan, traced, warped_plan
 from tsmrpm_bench.records import Demonstration, DemoStep, Observation, Plan
 
 from tsmrpm import CPDConfig, CPDRegistration, cpd, cpd_transfer, tsm_transfer
@@ -98,6 +98,10 @@ class TsmCpd:
     def registration(self) -> CPDRequest:
         return CPDRequest(self.config)
 
+    def registration_for(self, observation: Observation) -> CPDRequest | None:
+        """Of a cloud with a traced rope, none shared: the transfer registers onto the rope."""
+        return None if observation.rope is not None else self.registration()
+
     def plan(
         self,
         demonstration: Demonstration,
@@ -108,7 +112,7 @@ class TsmCpd:
         demo_step = demonstration.steps[step]
         transfer = tsm_transfer(
             demo_step.nodes[:, :, :2],
-            observation.points,
+            traced(observation),
             demo_step.grasp_index,
             config=self.config,
             registration=registration,

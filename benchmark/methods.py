@@ -124,7 +124,7 @@ def make_plans(
     for method in methods:
         name = method.name
         try:
-            request = method.registration()
+            request = requested(method, observation)
         except Exception as error:  # noqa: BLE001 - the method fails, the trial goes on
             planned[name] = PlannedMethod(None, float("nan"), error)
             continue
@@ -148,6 +148,25 @@ def make_plans(
         except Exception as error:  # noqa: BLE001 - the method fails, the trial goes on
             planned[name] = PlannedMethod(None, seconds + time.perf_counter() - started, error)
     return planned
+
+
+def requested(method: Method[Any], observation: Observation) -> Request[Any] | None:
+    """The registration `method` plans `observation` from: its `registration_for(observation)`
+    where it has one (a method whose registration depends on what was seen), else its
+    `registration()`."""
+    chooser = getattr(method, "registration_for", None)
+    return chooser(observation) if chooser is not None else method.registration()
+
+
+def traced(observation: Observation) -> np.ndarray:
+    """The observed rope as an ordered curve, root first: the rope traced in a cloud, or the
+    points where they are the rope's nodes in order; ValueError for a cloud whose rope could
+    not be traced."""
+    if observation.rope is not None:
+        return observation.rope
+    if not observation.ordered:
+        raise ValueError("Expected a rope traced in the observed cloud; tracing failed there.")
+    return observation.points
 
 
 def method_label(method: str) -> str:
@@ -267,6 +286,10 @@ class TsmRpm:
             return None  # the tangent variant registers the tangent graphs itself
         return RegistrationRequest(self.rpm, _root_pairs(self.anchored))
 
+    def registration_for(self, observation: Observation) -> RegistrationRequest | None:
+        """Of a cloud with a traced rope, none shared: the transfer registers onto the rope."""
+        return None if observation.rope is not None else self.registration()
+
     def plan(
         self,
         demonstration: Demonstration,
@@ -279,7 +302,7 @@ class TsmRpm:
         tangent = self.variant != "cartesian"
         transfer = tsm_transfer(
             demo_step.nodes[:, :, :2],
-            observation.points,
+            traced(observation),
             demo_step.grasp_index,
             config=replace(self.rpm, rotation_starts=1) if tangent else self.rpm,
             variant=self.variant,
@@ -287,9 +310,8 @@ class TsmRpm:
             registration=registration,
             rope_length=observation.rope_length_m if self.known_length else None,
         )
-        return tangent_plan(
-            demo_step, observation, transfer, "rope" if self.known_length else "points"
-        )
+        on_rope = self.known_length or observation.rope is not None
+        return tangent_plan(demo_step, observation, transfer, "rope" if on_rope else "points")
 
 
 for _method in (

@@ -36,6 +36,7 @@ class Status(StrEnum):
     UNPLANNABLE = "unplannable"  # a plan the robot must not be sent (it grasps a held node)
     SIM_ERROR = "sim_error"  # the physics went wrong (non-finite, too fast, torn segments)
     ERROR = "error"  # planning, execution or a score raised
+    UNOBSERVED = "unobserved"  # the observation saw none of the rope (a camera)
     WORKER_DIED = "worker_died"  # the worker process died running it; a resumed run retries
 
     @property
@@ -114,11 +115,19 @@ class Observation:
         The physical rope's length, which a robot knows without seeing it.
     root_pose : (x, y, yaw)
         Where the root gripper holds the root, and its heading.
+    rope : (N + 1, D) array or None
+        The rope's nodes in order from the root, where the points are an unordered cloud
+        that perception traced them in (the camera); None where the points are the rope's
+        nodes themselves, or where tracing failed.
+    ordered : bool
+        Whether `points` are the rope's nodes in order from the root (False for a cloud).
     """
 
     points: np.ndarray
     rope_length_m: float
     root_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rope: np.ndarray | None = None
+    ordered: bool = True
 
 
 @dataclass(frozen=True)
@@ -133,11 +142,14 @@ class Observed:
         The rope node each observed point belongs to.
     nodes : (N + 1, D) array
         Where the rope's nodes really are.
+    measured : dict
+        What the observation measured of itself, by column (the model's `measured` columns).
     """
 
     observation: Observation
     node_indices: np.ndarray
     nodes: np.ndarray
+    measured: dict[str, Any] = field(default_factory=dict)
 
 
 class ObservationModel(Protocol):

@@ -23,10 +23,11 @@ from typing import TypedDict
 
 import numpy as np
 import pandas as pd
+from tsmrpm_bench.camera import CameraObservation
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.methods import METHODS, method_label
 from tsmrpm_bench.plugins import PluginError, load_plugins
-from tsmrpm_bench.records import Column, Demonstration, DemonstrationError
+from tsmrpm_bench.records import Column, Demonstration, DemonstrationError, ObservationModel
 from tsmrpm_bench.run_folder import (
     DEMOS,
     ROWS,
@@ -539,6 +540,8 @@ def _registration_note(config: BenchConfig | None, trials: pd.DataFrame) -> str:
         return rule + "."
     unit = "trial" if config.sweep else "state"
     first = config.trial(int(trials["trial_id"].iloc[0]))
+    if isinstance(config.observation, CameraObservation):
+        return _camera_registration_note(rule, first)
     shared: dict = {}
     for method in first.methods:
         request = method.registration()
@@ -575,6 +578,24 @@ def _registration_note(config: BenchConfig | None, trials: pd.DataFrame) -> str:
     elif len(shared) < len(first.methods):
         text += ", so the times of the methods that share one differ only by their transfer"
     return text + "."
+
+
+def _camera_registration_note(rule: str, first) -> str:
+    """The registration note of a camera run: on a cloud the methods that plan from the traced
+    rope register onto it, the others onto the cloud; on the nodes, as for any nodes."""
+    traced = [m for m in first.methods if hasattr(m, "registration_for")]
+    cloud = [m for m in first.methods if not hasattr(m, "registration_for")]
+    parts = []
+    if cloud:
+        parts.append(f"{_and([method_label(m.name) for m in cloud])} onto the cloud")
+    if traced:
+        parts.append(f"{_and([method_label(m.name) for m in traced])} onto the rope traced in it")
+    return (
+        f"{rule}. On a camera's cloud the training rope is registered {' and '.join(parts)}, "
+        "each method its own registration (the tracing is the observation's, not counted); "
+        "on the nodes (camera = nodes) the methods of one kind of registration share it, as "
+        "in the paper's run."
+    )
 
 
 def _and(words: list[str]) -> str:
@@ -888,6 +909,8 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
             drawn += plots.trial_figures(
                 showcase.trial_id, methods, config, demo, figures, showcase.why
             )
+            if isinstance(config.observation, CameraObservation):
+                drawn += plots.camera_trial(trials, config, demo, figures)
     report = ["# Benchmark report" + (" (partial)" if partial else ""), ""]
     report += [f"- {line}" for line in summary_lines(trials, task)] + [""]
     report += ["## Table I", "", markdown]
@@ -898,7 +921,8 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
     report += ["## Provenance", ""]
     report += [f"- {key}: {value}" for key, value in source.items()] + [""]
     (scratch / "report.md").write_text("\n".join(report))
-    (scratch / "README.md").write_text(folder_readme(task))
+    model = type(config.observation) if config is not None else None
+    (scratch / "README.md").write_text(folder_readme(task, model))
     return [*names, "figures", "report.md", "README.md"]
 
 
@@ -913,10 +937,11 @@ def _move_into(scratch: Path, out: Path, names: list[str]) -> list[Path]:
     return written
 
 
-def folder_readme(task: Task | None = None) -> str:
-    """The README of a run folder: its files and the columns of its rows (`task`'s)."""
+def folder_readme(task: Task | None = None, model: type[ObservationModel] | None = None) -> str:
+    """The README of a run folder: its files and the columns of its rows (`task`'s, observed
+    by `model`)."""
     task = task or TASKS.get("straighten")
-    columns = "\n".join(f"- `{c.name}`: {c.doc}" for c in columns_of(task))
+    columns = "\n".join(f"- `{c.name}`: {c.doc}" for c in columns_of(task, model))
     return FOLDER_README.format(columns=columns)
 
 

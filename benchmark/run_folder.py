@@ -150,7 +150,7 @@ def _foreign(row: dict, config: BenchConfig, fingerprint: str) -> str:
         expected = identity(config.trial(trial_id))
     except (KeyError, TypeError, ValueError):
         return f"trial {row.get('trial_id')!r} is not a trial of this config"
-    for column in trial_columns(TASKS.get(config.task)):
+    for column in trial_columns(TASKS.get(config.task), type(config.observation)):
         if column in row and str(expected[column]) != row[column]:
             ours = expected[column]
             return f"trial {trial_id}'s {column} is {row[column]!r}, this config's {ours!r}"

@@ -68,7 +68,7 @@ def write_states(config: BenchConfig, trial_ids: Iterable[int], out: Path) -> Pa
 
 
 def _states_listing(config: BenchConfig, trial_ids: Iterable[int]) -> bytes:
-    columns = ["trial_id", *trial_columns(TASKS.get(config.task))]
+    columns = ["trial_id", *trial_columns(TASKS.get(config.task), type(config.observation))]
     text = io.StringIO()
     writer = csv.writer(text)
     writer.writerow(columns)
@@ -201,7 +201,9 @@ def _sweep(
         folder.check_resumable(out, config, previous, logged_rows(rows_path))
     _drop_stale_states(out, config, trial_ids)
     demo = load_or_record(out / DEMOS, config.task, config.demo_frames, config.simulation)
-    columns = [column.name for column in columns_of(TASKS.get(config.task))]
+    columns = [
+        column.name for column in columns_of(TASKS.get(config.task), type(config.observation))
+    ]
     log = RowLog(rows_path, columns)  # first, so that a torn last line is gone before counting
     done = _finished_states(logged_rows(rows_path), config.methods)
     todo = [t for t in trial_ids if t not in done]
@@ -375,7 +377,7 @@ def _describe(error: BaseException) -> str:
 
 
 def _crash_rows(trial_id: int, config: BenchConfig) -> list[Row]:
-    columns = columns_of(TASKS.get(config.task))
+    columns = columns_of(TASKS.get(config.task), type(config.observation))
     base = identity(config.trial(trial_id))
     message = (
         "the worker process died running this state, twice (killed from outside, or by the "

@@ -82,15 +82,18 @@ class Task(Protocol):
 TASKS: Registry[Task] = Registry("task")
 
 
-def columns_of(task: Task) -> tuple[Column, ...]:
-    """The columns of `task`'s rows."""
-    return row_columns(task.state_columns, task.observation_model.columns, task.scores)
+def columns_of(task: Task, model: type[ObservationModel] | None = None) -> tuple[Column, ...]:
+    """The columns of `task`'s rows, observed by `model` (default the task's own): what the
+    observation measures of itself goes before the task's scores."""
+    model = model or task.observation_model
+    scores = (*getattr(model, "measured", ()), *task.scores)
+    return row_columns(task.state_columns, model.columns, scores)
 
 
-def trial_columns(task: Task) -> list[str]:
+def trial_columns(task: Task, model: type[ObservationModel] | None = None) -> list[str]:
     """The columns that say which trial a row is of, beside its id: the state's, the
     observation's settings and the swept settings."""
-    named = (*task.state_columns, *task.observation_model.columns)
+    named = (*task.state_columns, *(model or task.observation_model).columns)
     return [*(column.name for column in named), "setting"]
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from tsmrpm_bench.camera import Unobserved
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.methods import Method, PlannedMethod, make_plans
 from tsmrpm_bench.plugins import load_plugins
@@ -38,16 +39,31 @@ from tsmrpm_bench.sim.scene import Scene
 from tsmrpm_bench.tasks import TASKS, columns_of, identity
 
 
-def observe(trial: Trial, nodes: np.ndarray, step: int, frame: int = 0) -> Observed:
+def observe(
+    trial: Trial, nodes: np.ndarray, step: int, frame: int = 0, scene: Scene | None = None
+) -> Observed:
     """Observe the rope lying at `nodes` before `step` with the trial's observation model,
     seeded with ``default_rng([seed, state_index])`` for the first step (so every swept
     setting of a state sees the same draws, scaled: paired comparisons) and
     ``[seed, state_index, step]`` for a later one; after `frame` > 0 waypoints of the step
-    (the Gymnasium environments observe after every one) ``[seed, state_index, step, frame]``."""
+    (the Gymnasium environments observe after every one) ``[seed, state_index, step, frame]``.
+    A model that sees the scene (a camera, `needs_scene`) renders `scene`."""
     key = [trial.seed, trial.state_index] + ([step] if step or frame else [])
     rng = np.random.default_rng(key + ([frame] if frame else []))
     rope = trial.simulation.rope
-    return trial.observation.observe(nodes, rng, rope.length_m, trial.state.root_pose)
+    model = trial.observation
+    if getattr(model, "needs_scene", False):
+        return model.observe(nodes, rng, rope.length_m, trial.state.root_pose, scene=scene)
+    return model.observe(nodes, rng, rope.length_m, trial.state.root_pose)
+
+
+def first_observation(trial: Trial, nodes: np.ndarray, scene: Scene) -> Observed:
+    """The observation every method plans the first step from: of the scene as a trial
+    starts (the rope on `nodes`, the arms at home) for a model that sees the scene."""
+    if getattr(trial.observation, "needs_scene", False):
+        task = TASKS.get(trial.task)
+        scene.build(nodes, trial.state.root_pose, task.fixtures(nodes, trial.simulation))
+    return observe(trial, nodes, 0, scene=scene)
 
 
 @dataclass(frozen=True)
@@ -77,23 +93,24 @@ def run_trial(
     its own execution and scores plus an equal share of the first observation and planning."""
     chosen = trial.methods if methods is None else tuple(trial.method(m) for m in methods)
     task = TASKS.get(trial.task)
-    columns = columns_of(task)
+    columns = columns_of(task, type(trial.observation))
     base = identity(trial)
     nodes = trial.state.nodes(trial.simulation.rope.length_m, trial.simulation.rope.segments)
-    _warm_up(chosen, demo, trial, nodes)
+    _warm_up(chosen, demo, trial, nodes, scene)
     started = time.perf_counter()
     try:
-        observed = observe(trial, nodes, 0)
+        observed = first_observation(trial, nodes, scene)
         plans = make_plans(chosen, demo, 0, observed.observation)
     except Exception as error:  # noqa: BLE001 - a failed trial is a row
         seconds = time.perf_counter() - started
+        status = Status.UNOBSERVED if isinstance(error, Unobserved) else Status.ERROR
         return [
             TrialOutcome(
                 Row(
                     columns,
                     **base,
                     method=m.name,
-                    status=Status.ERROR,
+                    status=status,
                     error=error_message(error),
                     wall_s=seconds,
                 ),
@@ -134,14 +151,15 @@ class TrialRecorder:
     ):
         self.trial, self.demo, self.method = trial, demo, method
         self.task = TASKS.get(trial.task)
-        self.columns = columns_of(self.task)
+        self.columns = columns_of(self.task, type(trial.observation))
         self.base = identity(trial)
         self.observed: list[Observed] = []
         self.plans: list[Step] = []
         self.registration_s = registration_s
 
     def row(self, **cells) -> Row:
-        return Row(self.columns, **self.base, method=self.method, **cells)
+        measured = self.observed[0].measured if self.observed else {}
+        return Row(self.columns, **self.base, method=self.method, **measured, **cells)
 
     def result(self, execution: Execution | None) -> TrialResult:
         return TrialResult(
@@ -217,7 +235,8 @@ class _MethodTrial(TrialRecorder):
                 observed = first
             else:
                 assert run is not None  # the first step started it
-                observed = observe(self.trial, run.nodes()[:, : first.nodes.shape[1]], index)
+                nodes_now = run.nodes()[:, : first.nodes.shape[1]]
+                observed = observe(self.trial, nodes_now, index, scene=self.scene)
             if index > 0:
                 planned = make_plans((method,), self.demo, index, observed.observation)[method.name]
             self.observed.append(observed)
@@ -262,7 +281,7 @@ def held_twice(step: Step, run: Run | None) -> str:
 _WARMED = threading.local()
 
 
-def _warm_up(methods, demo, trial, nodes) -> None:
+def _warm_up(methods, demo, trial, nodes, scene) -> None:
     """Plan the trial's first step once, untimed, the first time this process plans these
     methods: the compiled registration's first call loads its kernels (on a new machine
     compiles them, tens of seconds), which is no part of a registration's time. Planning is
@@ -274,7 +293,7 @@ def _warm_up(methods, demo, trial, nodes) -> None:
         return
     warmed.add(methods)
     with suppress(Exception):  # the timed planning meets it again and records it
-        make_plans(methods, demo, 0, observe(trial, nodes, 0).observation)
+        make_plans(methods, demo, 0, first_observation(trial, nodes, scene).observation)
 
 
 def replay(

@@ -37,7 +37,7 @@ class NullRunner:
     config: BenchConfig
 
     def __call__(self, trial_id: int) -> list[Row]:
-        columns = columns_of(TASKS.get(self.config.task))
+        columns = columns_of(TASKS.get(self.config.task), type(self.config.observation))
         base = identity(self.config.trial(trial_id))
         return [Row(columns, **base, method=method) for method in self.config.methods]
 
@@ -57,7 +57,7 @@ def sweep_cost(config: BenchConfig, states: int, executor: str) -> tuple[float, 
     with tempfile.TemporaryDirectory() as folder:
         context = dask_executor(1) if executor == "dask" else nullcontext()
         with context as cluster:
-            columns = [c.name for c in columns_of(TASKS.get(config.task))]
+            columns = [c.name for c in columns_of(TASKS.get(config.task), type(config.observation))]
             log = RowLog(Path(folder) / "rows.csv", columns)
             make = cluster.make if cluster else process_pool
             lost = cluster.worker_lost if cluster else pool_broke

@@ -111,6 +111,53 @@ def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> di
     }
 
 
+def camera_cost(states: int = 5, placement: str = "overhead") -> dict:
+    """CPU milliseconds of the camera observation of a paper state (render and cloud, then
+    tracing), against the CPU of that state's whole paper trial (both methods observed,
+    planned, executed and scored from the nodes); medians over `states` grid states."""
+    import dataclasses
+
+    from tsmrpm_bench import configs
+    from tsmrpm_bench.camera import CameraObservation
+    from tsmrpm_bench.config import load_config
+    from tsmrpm_bench.demonstration import load_or_record
+    from tsmrpm_bench.trial import observe, run_trial
+
+    config = load_config(configs.resolve("paper"))
+    model = CameraObservation(camera=placement, depth_noise=True)
+    rope = config.simulation.rope
+    render, trace, paper = [], [], []
+    with tempfile.TemporaryDirectory() as demos, Scene(config.simulation) as scene:
+        demo = load_or_record(Path(demos), config.task, config.demo_frames, config.simulation)
+        ids = np.linspace(0, len(config.states) - 1, states + 1).astype(int)
+        for trial_id in ids:  # the first warms the scene and the registration up
+            trial = config.trial(int(trial_id))
+            nodes = trial.state.nodes(rope.length_m, rope.segments)
+            started = time.process_time()
+            run_trial(trial, demo, scene)
+            paper.append(time.process_time() - started)
+            scene.build(nodes, trial.state.root_pose)
+            started = time.process_time()
+            rng = np.random.default_rng(0)
+            cloud, _ = model._cloud(scene, rng, trial.state.root_pose)
+            rendered = time.process_time()
+            points = np.vstack([nodes[:1], cloud[:, :2]])
+            model._trace(points, nodes, rope.length_m)
+            render.append(rendered - started)
+            trace.append(time.process_time() - rendered)
+            # The camera's trial observes through the same path (warming its first call).
+            observe(dataclasses.replace(trial, observation=model), nodes, 0, scene=scene)
+    render_ms, trace_ms = 1e3 * np.median(render[1:]), 1e3 * np.median(trace[1:])
+    paper_ms = 1e3 * np.median(paper[1:])
+    return {
+        "placement": placement,
+        "render_and_cloud_ms": float(render_ms),
+        "trace_ms": float(trace_ms),
+        "paper_state_ms": float(paper_ms),
+        "share_of_a_paper_state": float((render_ms + trace_ms) / paper_ms),
+    }
+
+
 def env_steps_per_second(steps: int = 200, env_id: str = "tsmrpm/Straighten-v0") -> dict:
     """Steps per second of a Gymnasium environment under a random policy (actions drawn from
     its action space, seeded), resets and the end-of-episode scores included; the
@@ -292,8 +339,8 @@ def run_perf(out_dir: Path, trials: int = 3, cases=CASES) -> dict:
     """The benchmark of record: every figure above, written to OUT_DIR/perf.json.
 
     Returns the figures: "registration" (the table, one dict per row), "clouds" (each cloud
-    row's time against its nodes' row), "many", "first_call", "simulation", "gym" and
-    "context";
+    row's time against its nodes' row), "many", "first_call", "simulation", "camera", "gym"
+    and "context";
     :func:`format_perf` prints them.
     """
     started = time.perf_counter()
@@ -304,6 +351,7 @@ def run_perf(out_dir: Path, trials: int = 3, cases=CASES) -> dict:
         "many": many_throughput(),
         "first_call": first_call_cost(),
         "simulation": simulation_step_cost(trials),
+        "camera": camera_cost(),
         "gym": env_steps_per_second(),
     }
     figures["context"] = {
@@ -372,7 +420,7 @@ def format_perf(figures: dict) -> str:
             f"{row['distortion_ms']:>8.2f} {row['baseline_over_distortion']:>5.1f} "
             f"{row['reference_default_ms']:>9.2f} {row['reference_over_default']:>5.1f}"
         )
-    for section in ("clouds", "many", "first_call", "simulation", "gym", "context"):
+    for section in ("clouds", "many", "first_call", "simulation", "camera", "gym", "context"):
         for name, value in figures.get(section, {}).items():
             text = f"{value:.4g}" if isinstance(value, float) else str(value)
             lines.append(f"{section}.{name:28s} {text}")

@@ -35,7 +35,11 @@ VARIANTS: dict[str, tuple[RPMConfig | CPDConfig, list[tuple[int, int]] | None]] 
 def ends_and_order(correspondence: np.ndarray, tolerance_nodes: int = 1) -> tuple[bool, bool]:
     """(ends_right, no_fold) of an (N, N') correspondence between two root-first ropes."""
     best = np.argmax(correspondence, axis=1)
-    last = correspondence.shape[1] - 1
+    return matched_in_order(best, correspondence.shape[1] - 1, tolerance_nodes)
+
+
+def matched_in_order(best: np.ndarray, last: int, tolerance_nodes: int = 1) -> tuple[bool, bool]:
+    """(ends_right, no_fold) of the test-rope node (0 .. `last`) each training node matched."""
     ends_right = bool(best[0] <= tolerance_nodes and best[-1] >= last - tolerance_nodes)
     no_fold = bool(np.all(np.diff(best) >= -tolerance_nodes))
     return ends_right, no_fold
@@ -66,6 +70,50 @@ def evaluate_state(grid: StateGrid, trial_id: int, variant: str) -> dict:
         "objective": objective,
         "registration_s": elapsed,
     }
+
+
+def evaluate_observed(config, trial_id: int, scene) -> list[dict]:
+    """Register the training rope onto what trial `trial_id` of `config` observes (a camera's
+    cloud, or the nodes), as TPS-RPM does, and onto the rope traced in a cloud, as TSM-RPM
+    does; each registration is good as on the nodes, a cloud point counting as the rope node
+    nearest it. One row per registration."""
+    from tsmrpm_bench.trial import first_observation
+
+    trial = config.trial(trial_id)
+    rope = trial.simulation.rope
+    nodes = trial.state.nodes(rope.length_m, rope.segments)
+    observed = first_observation(trial, nodes, scene)
+    observation = observed.observation
+    training = TRAINING_STATE.nodes(rope.length_m, rope.segments)
+    targets = {"onto the observation": (observation.points, observed.node_indices)}
+    if observation.rope is not None:
+        targets["onto the traced rope"] = (observation.rope, np.arange(len(observation.rope)))
+    rows = []
+    for target, (points, node_of) in targets.items():
+        registration = tps_rpm(training, points, config.registration)
+        best = node_of[np.argmax(registration.correspondence, axis=1)]
+        ends_right, no_fold = matched_in_order(best, rope.segments)
+        rows.append({
+            "trial_id": trial_id,
+            "setting": trial.setting,
+            "target": target,
+            "points": len(points),
+            "good": ends_right and no_fold,
+            "ends_right": ends_right,
+            "no_fold": no_fold,
+        })  # fmt: skip
+    return rows
+
+
+def measure_observed(config, trial_ids: list[int]) -> pd.DataFrame:
+    """:func:`evaluate_observed` of every trial in `trial_ids`, in order, in one scene."""
+    from tsmrpm_bench.sim.scene import Scene
+
+    rows: list[dict] = []
+    with Scene(config.simulation) as scene:
+        for trial_id in trial_ids:
+            rows.extend(evaluate_observed(config, trial_id, scene))
+    return pd.DataFrame(rows)
 
 
 def _evaluate_chunk(args) -> list[dict]:

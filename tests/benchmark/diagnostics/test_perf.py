@@ -61,3 +61,13 @@ def test_the_environments_speed_under_a_random_policy():
     ended = sum(value for name, value in figures.items() if name.startswith("episodes_"))
     assert ended == figures["episodes"]
     assert "gym.steps_per_s" in format_perf({"registration": [], "gym": figures})
+
+
+def test_the_camera_s_cost_against_a_paper_state():
+    from tsmrpm_bench.diagnostics.perf import camera_cost
+
+    figures = camera_cost(states=1)
+
+    assert figures["render_and_cloud_ms"] > 0 and figures["trace_ms"] > 0
+    assert figures["paper_state_ms"] > 0 and figures["share_of_a_paper_state"] > 0
+    assert "camera.share_of_a_paper_state" in format_perf({"registration": [], "camera": figures})

@@ -36,3 +36,21 @@ def test_the_cpd_variant_reads_cpds_correspondence_the_same_way():
     assert cpd["objective"].isna().all()  # CPD minimises no Eq. (1)
     assert cpd["good"].equals(cpd["ends_right"] & cpd["no_fold"])
     assert set(summarize(rows).index) == {"cpd", "default"}
+
+
+def test_registration_onto_what_a_camera_observes_counts_cloud_points_as_their_nodes():
+    from tsmrpm_bench import configs
+    from tsmrpm_bench.config import load_config
+    from tsmrpm_bench.diagnostics.registration_quality import measure_observed
+
+    config = load_config(configs.resolve("camera"))
+    nodes_trial, overhead_trial = 517, 7350 + 517  # the first two settings of the sweep
+    rows = measure_observed(config, [nodes_trial, overhead_trial])
+
+    assert rows["target"].tolist() == [
+        "onto the observation",
+        "onto the observation",
+        "onto the traced rope",
+    ]
+    assert rows["points"].tolist()[0] == 21 and rows["points"].tolist()[1] > 100
+    assert rows["good"].all()  # a grid L from overhead: ends right, no fold

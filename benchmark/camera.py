@@ -1,0 +1,212 @@
+"""The `camera` observation: the rope as a simulated depth camera sees it.
+
+Before a step the scene is rendered from the configured camera (`sim.camera`), the pixels
+the segmentation mask gives to the rope are back-projected to world points, with a
+structured-light sensor's depth noise where asked, and averaged per voxel. What the methods
+get (:class:`records.Observation`):
+
+- `points`: the root first (where the root gripper holds it: the robot knows its own gripper),
+  then the cloud, in the table's plane (the straightening task plans in 2D);
+- `rope`: the rope traced in that cloud from the root with its known length
+  (:func:`tsmrpm.trace_rope`), the rope's nodes in order, or None where tracing failed;
+- `rope_length_m` and `root_pose`, as for the nodes.
+
+The arms and grippers are in the image and hide the rope they cover. A camera that sees none
+of the rope makes the trial `unobserved` (:class:`Unobserved`). With ``camera = "nodes"`` the
+model observes the rope's nodes instead, exactly or (with `depth_noise`) with the sensor's
+noise at 1 m on each: the reference the camera's rows are compared with.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from tsmrpm_bench.records import Column, Observation, Observed
+
+from tsmrpm import polyline_distance, trace_rope
+
+CAMERAS = ("nodes", "overhead", "oblique", "custom")
+MAX_PIXELS = 1920 * 1080
+
+
+class Unobserved(RuntimeError):
+    """The camera saw none of the rope: the trial's status is `unobserved`."""
+
+
+@dataclass(frozen=True)
+class CameraObservation:
+    """A depth camera's view of the rope (the config's ``[observation]`` with
+    ``model = "camera"``).
+
+    Attributes
+    ----------
+    camera : {"overhead", "oblique", "custom", "nodes"}
+        A named placement (:data:`sim.camera.PLACEMENTS`), `position` and `target`
+        ("custom"), or the rope's nodes (the reference).
+    depth_noise : bool
+        Structured-light depth noise (:func:`sim.camera.structured_light_sigma_m`).
+    width, height : int
+        Image size in pixels.
+    fov_deg : float
+        Vertical field of view.
+    position, target : (3,) tuples
+        A custom camera's eye and the point it looks at, in the root frame (m).
+    voxel_m : float
+        Edge of the voxels the cloud is averaged in (0: every pixel's point).
+    """
+
+    camera: str = "overhead"
+    depth_noise: bool = False
+    width: int = 320
+    height: int = 240
+    fov_deg: float = 60.0
+    position: tuple[float, float, float] | None = None
+    target: tuple[float, float, float] | None = None
+    voxel_m: float = 0.004
+
+    needs_scene: ClassVar[bool] = True
+    columns: ClassVar[tuple[Column, ...]] = (
+        Column("camera", "str", "the camera: a named placement, custom, or nodes (the reference)"),
+        Column("depth_noise", "bool", "structured-light depth noise on the camera's depth"),
+    )
+    # Measured on each trial's first observation.
+    measured: ClassVar[tuple[Column, ...]] = (
+        Column("cloud_points", "int", "points of the cloud the methods got (the root aside)"),
+        Column(
+            "trace_distance_m",
+            "float",
+            "symmetric mean point-to-polyline distance of the traced rope to the true one (m)",
+            summary="spread",
+            label="trace distance",
+            scale=1e3,
+            unit="mm",
+            digits=2,
+        ),
+        Column("trace_error", "str", "why the rope could not be traced (empty when it was)"),
+    )
+
+    def __post_init__(self):
+        if self.camera not in CAMERAS:
+            raise ValueError(f"Expected `camera` in {CAMERAS}, got {self.camera!r}.")
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"Expected `{name}` a positive number of pixels, got {value!r}.")
+        if self.width * self.height > MAX_PIXELS:
+            size = f"{self.width}x{self.height}"
+            raise ValueError(f"Expected at most {MAX_PIXELS} pixels, got {size}.")
+        if not 1.0 <= self.fov_deg <= 170.0:
+            raise ValueError(f"Expected `fov_deg` in [1, 170], got {self.fov_deg}.")
+        if not 0.0 <= self.voxel_m <= 0.05:
+            raise ValueError(f"Expected `voxel_m` in [0, 0.05] m, got {self.voxel_m}.")
+        custom = self.position is not None or self.target is not None
+        if (self.camera == "custom") != custom or (custom and None in (self.position, self.target)):
+            raise ValueError(
+                "Expected `position` and `target` both with camera 'custom', and neither with a "
+                f"named camera; got camera {self.camera!r}, position {self.position}, target "
+                f"{self.target}."
+            )
+        if custom:
+            assert self.position is not None and self.target is not None
+            if self.position[2] <= 0.0:
+                raise ValueError(
+                    "Expected the camera's `position` above the table (z > 0), got "
+                    f"{self.position}."
+                )
+            if math.dist(self.position, self.target) < 1e-3:
+                raise ValueError("Expected the camera's `target` away from its `position`.")
+
+    def observe(
+        self,
+        nodes: np.ndarray,
+        rng: np.random.Generator,
+        rope_length_m: float,
+        root_pose: tuple[float, float, float],
+        scene: Any = None,
+    ) -> Observed:
+        """Observe the rope lying at `nodes` (N + 1, D) in `scene` (built, the rope there)."""
+        if self.camera == "nodes":
+            return self._nodes(nodes, rng, rope_length_m, root_pose)
+        if scene is None:
+            raise ValueError("Expected the scene to render: the camera observes a built scene.")
+        cloud, segments = self._cloud(scene, rng, root_pose)
+        if len(cloud) == 0:
+            raise Unobserved(f"the {self.camera} camera sees none of the rope")
+        dim = nodes.shape[1]
+        points = np.vstack([nodes[:1, :dim], cloud[:, :dim]])
+        # A grasp of a cloud point takes the rope where that point is: its nearest node.
+        nearest = _nearest_nodes(cloud, segments, scene.rope.nodes())
+        node_indices = np.concatenate([[0], nearest])
+        rope, distance, error = self._trace(points, nodes, rope_length_m)
+        observation = Observation(points, rope_length_m, root_pose, rope=rope, ordered=False)
+        measured = {"cloud_points": len(cloud), "trace_distance_m": distance, "trace_error": error}
+        return Observed(observation, node_indices, nodes, measured=measured)
+
+    def pose(self, root_pose: tuple[float, float, float]):
+        from tsmrpm_bench.sim import camera
+
+        position, target = (
+            (self.position, self.target)
+            if self.camera == "custom"
+            else camera.PLACEMENTS[self.camera]
+        )
+        assert position is not None and target is not None
+        return camera.mounted(root_pose, position, target, self.width, self.height, self.fov_deg)
+
+    def _cloud(self, scene, rng, root_pose) -> tuple[np.ndarray, np.ndarray]:
+        """The rope's points (K, 3) and the rope segment each shows (K,)."""
+        from tsmrpm_bench.sim import camera
+
+        pose = self.pose(root_pose)
+        image = camera.render(scene.client, pose)
+        rows, columns = np.nonzero(image.body == scene.rope.body)
+        depth = image.depth_m[rows, columns]
+        if self.depth_noise:
+            depth = depth + rng.normal(0.0, camera.structured_light_sigma_m(depth))
+        points = camera.back_project(pose, depth, rows, columns)
+        segments = image.link[rows, columns] + 1  # link -1 is the base: segment 0
+        return _voxel_means(points, segments, self.voxel_m)
+
+    def _trace(self, points, nodes, rope_length_m):
+        """The rope traced from the root (or None) and its distance to the true rope."""
+        try:
+            rope = trace_rope(points[1:], points[0], rope_length_m, nodes=len(nodes))
+        except ValueError as error:
+            return None, None, str(error)
+        return rope, float(polyline_distance(rope, nodes[:, : rope.shape[1]])), ""
+
+    def _nodes(self, nodes, rng, rope_length_m, root_pose) -> Observed:
+        from tsmrpm_bench.sim import camera
+
+        noisy = nodes.copy()
+        if self.depth_noise:  # the sensor's noise at 1 m on every node but the root
+            sigma = float(camera.structured_light_sigma_m(1.0))
+            noisy[1:] += rng.normal(0.0, sigma, noisy[1:].shape)
+        observation = Observation(noisy, rope_length_m, root_pose)
+        measured = {"cloud_points": len(nodes) - 1, "trace_distance_m": None, "trace_error": ""}
+        return Observed(observation, np.arange(len(nodes)), nodes, measured=measured)
+
+
+def _voxel_means(points: np.ndarray, labels: np.ndarray, voxel_m: float):
+    """Points averaged per voxel of edge `voxel_m` (in the order of their voxels), each with
+    the most common of its points' `labels`; unchanged for `voxel_m` 0."""
+    if voxel_m <= 0.0 or len(points) == 0:
+        return points, labels
+    keys = np.floor(points / voxel_m).astype(np.int64)
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    sums = np.zeros((len(counts), points.shape[1]))
+    np.add.at(sums, inverse, points)
+    votes = np.zeros((len(counts), int(labels.max()) + 1), dtype=np.int64)
+    np.add.at(votes, (inverse, labels), 1)
+    return sums / counts[:, None], votes.argmax(axis=1)
+
+
+def _nearest_nodes(cloud: np.ndarray, segments: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """The rope node nearest each cloud point of its segment (segment k spans nodes k, k + 1)."""
+    ends = np.stack([segments, segments + 1], axis=1)
+    distances = np.linalg.norm(cloud[:, None, :] - nodes[ends], axis=2)
+    return ends[np.arange(len(cloud)), distances.argmin(axis=1)]

@@ -1,0 +1,83 @@
+"""The simulated depth camera: its depth is metric, its points lie on what it shows."""
+
+import numpy as np
+import pytest
+from tsmrpm_bench.grid import RopeState
+from tsmrpm_bench.sim import camera
+from tsmrpm_bench.sim.scene import Scene
+
+STATE = RopeState(0.0, 0.0, 0.0, 0.2, 90.0)  # an L: 20 cm ahead, then 20 cm to the left
+
+
+def _view(placement, width=320, height=240, root_pose=(0.0, 0.0, 0.0)):
+    position, target = camera.PLACEMENTS[placement]
+    return camera.mounted(root_pose, position, target, width, height, 60.0)
+
+
+def test_linear_depth_inverts_the_perspective_buffer():
+    near, far = camera.NEAR_M, camera.FAR_M
+    z = np.array([near, 0.3, 1.0, 2.5, far])
+    buffer = (far / (far - near)) * (1.0 - near / z)  # OpenGL's [0, 1] depth of eye depth z
+    np.testing.assert_allclose(camera.linear_depth(buffer), z, rtol=1e-12)
+
+
+@pytest.mark.parametrize("placement", ["overhead", "oblique"])
+def test_the_table_comes_back_at_the_table_s_height(placement):
+    # A wrong near/far mapping puts the table metres off; a wrong ray, centimetres.
+    with Scene() as scene:
+        scene.build(STATE.nodes(), (0.0, 0.0, 0.0))
+        pose = _view(placement)
+        image = camera.render(scene.client, pose)
+    rows, columns = np.nonzero(image.body == 0)  # the table, loaded first
+    points = camera.back_project(pose, image.depth_m[rows, columns], rows, columns)
+    assert len(points) > 0.3 * pose.width * pose.height
+    # TinyRenderer interpolates depth across the table's large triangles: a few mm at 45 deg.
+    tolerance = 1e-4 if placement == "overhead" else 4e-3
+    assert np.abs(np.median(points[:, 2])) < tolerance
+
+
+@pytest.mark.parametrize("placement", ["overhead", "oblique"])
+def test_rope_pixels_lie_on_the_rope_and_cover_it(placement):
+    config_radius = 0.005
+    with Scene() as scene:
+        scene.build(STATE.nodes(), (0.0, 0.0, 0.0))
+        nodes = scene.rope.nodes()
+        pose = _view(placement)
+        image = camera.render(scene.client, pose)
+        rope = scene.rope.body
+    rows, columns = np.nonzero(image.body == rope)
+    points = camera.back_project(pose, image.depth_m[rows, columns], rows, columns)
+    # The segments' axes run through the nodes.
+    samples = np.concatenate(
+        [np.linspace(a, b, 20) for a, b in zip(nodes, nodes[1:], strict=False)]
+    )
+    to_axis = np.linalg.norm(points[:, None] - samples[None], axis=2).min(axis=1)
+    # On the rope's surface, within its radius of its axis, give or take a pixel: a pixel on
+    # the rope's edge is shown whole, its centre's ray beside the rope (4.8 mm at 1 m here).
+    pixel = 2 * np.tan(np.radians(30.0)) / 240
+    assert np.percentile(to_axis, 95) < config_radius + pixel
+    assert np.median(to_axis) < config_radius + pixel / 2
+    # Every segment shows (nothing hides this rope from these views), its link in the mask.
+    seen = set(image.link[rows, columns] + 1)
+    assert seen == set(range(len(nodes) - 1))
+
+
+def test_an_arm_between_camera_and_rope_hides_it():
+    # Looking at the rope's root from beyond the root arm's base, along the arm: the arm's
+    # pixels cover the rope's first part, which a view from above sees.
+    with Scene() as scene:
+        scene.build(STATE.nodes(), (0.0, 0.0, 0.0))
+        base = np.array(scene.config.root_arm_base[:2])
+        low = camera.mounted((0, 0, 0), (*(1.6 * base), 0.35), (0.05, 0.0, 0.0), 320, 240, 60.0)
+        blocked = camera.render(scene.client, low)
+        overhead = camera.render(scene.client, _view("overhead"))
+        rope, arm = scene.rope.body, scene.root_arm.body
+    assert (blocked.body == arm).sum() > 0
+    root_segment = 0
+    assert (overhead.link[overhead.body == rope] == root_segment - 1).any()
+    assert not (blocked.link[blocked.body == rope] == root_segment - 1).any()
+
+
+def test_structured_light_noise_grows_with_the_square_of_depth():
+    sigma = camera.structured_light_sigma_m(np.array([0.4, 1.0, 2.0]))
+    np.testing.assert_allclose(sigma, [0.0012, 0.0012 + 0.0019 * 0.36, 0.0012 + 0.0019 * 2.56])
