@@ -31,7 +31,7 @@ class _Progress:
         now = time.monotonic()
         rate = done / max(now - self.started, 1e-9)
         eta = (total - done) / rate if rate > 0 else float("inf")
-        text = f"{done}/{total} states  {rate:.2f}/s  ETA {_clock(eta)}"
+        text = f"{done}/{total} trials  {rate:.2f}/s  ETA {_clock(eta)}"
         if self.tty:
             filled = int(30 * done / max(total, 1))
             end = "\n" if done == total else ""
@@ -102,16 +102,26 @@ def _run(args: argparse.Namespace) -> int:
     if args.dry_run:
         with run_folder.hold(args.out):  # not while a run writes the folder
             path = write_states(config, ids, args.out)
-        print(f"{len(ids)} states x {methods} methods = {len(ids) * methods} trials; wrote {path}")
+        print(f"{_counts(config, ids)} = {len(ids) * methods} rows; wrote {path}")
         return 0
     info = _sweep(args, config, ids)
     statuses = ", ".join(f"{k} {v}" for k, v in sorted(info["statuses"].items()))
     rate = info["trials_run"] / info["wall_s"] if info["wall_s"] > 0 else 0.0
     print(
-        f"{info['rows']} rows ({statuses}); ran {info['trials_run']} states in "
-        f"{info['wall_s']:.1f} s ({rate:.2f} states/s); wrote {args.out / 'trials.csv'}"
+        f"{info['rows']} rows ({statuses}); ran {info['trials_run']} trials in "
+        f"{info['wall_s']:.1f} s ({rate:.2f} trials/s); wrote {args.out / 'trials.csv'}"
     )
     return 0
+
+
+def _counts(config, ids: list[int]) -> str:
+    """What `ids` are: "N trials x M methods", with their states and settings where swept."""
+    trials = f"{len(ids)} trials"
+    if len(config.settings) > 1:
+        states = len({trial_id % len(config.states) for trial_id in ids})
+        settings = len({trial_id // len(config.states) for trial_id in ids})
+        trials += f" ({states} states x {settings} settings)"
+    return f"{trials} x {len(config.methods)} methods"
 
 
 def _sweep(args: argparse.Namespace, config, ids: list[int]) -> dict:
@@ -121,13 +131,13 @@ def _sweep(args: argparse.Namespace, config, ids: list[int]) -> dict:
     def started(info: dict) -> None:
         if info["trials_already_done"]:
             print(
-                f"resuming {args.out}: {info['trials_already_done']} of {len(ids)} states "
+                f"resuming {args.out}: {info['trials_already_done']} of {len(ids)} trials "
                 f"already done, running the other {len(ids) - info['trials_already_done']}",
                 flush=True,
             )
 
     workers = min(args.workers or os.cpu_count() or 1, len(ids))  # no more than states
-    head = f"{args.config}: {len(ids)} states x {len(config.methods)} methods, task {config.task}"
+    head = f"{args.config}: {_counts(config, ids)}, task {config.task}"
     if args.executor == "process":
         print(f"{head}, {workers} workers -> {args.out}", flush=True)
         return run_sweep(
@@ -615,7 +625,7 @@ def main(argv: list[str] | None = None) -> int:
         what = "terminated" if isinstance(cause, Terminated) else "interrupted"
         if isinstance(stop, SweepInterrupted):
             message = (
-                f"{what} after {stop.done} of {stop.total} states; rerun with --resume to go on"
+                f"{what} after {stop.done} of {stop.total} trials; rerun with --resume to go on"
             )
         else:
             message = what

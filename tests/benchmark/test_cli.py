@@ -119,3 +119,9 @@ def test_a_folder_holds_one_config_s_files(tmp_path, capsys):
     # A resumed run of the same trials keeps that listing: it is this run's.
     assert main(["run", "--config", "paper", "--limit", "1", "--out", str(out), "--resume"]) == 0
     assert (out / "states.csv").exists()
+
+
+def test_a_sweep_s_dry_run_counts_trials_states_settings_and_rows(tmp_path, capsys):
+    assert main(["run", "--config", "camera", "--out", str(tmp_path / "o"), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "1920 trials (320 states x 6 settings) x 4 methods = 7680 rows" in out

@@ -253,7 +253,7 @@ def test_dry_run_writes_every_state_of_the_paper_grid_and_counts_the_trials(tmp_
     code = main(["run", "--config", str(PAPER), "--out", str(out), "--dry-run"])
 
     assert code == 0
-    assert "7350 states x 2 methods = 14700 trials" in capsys.readouterr().out
+    assert "7350 trials x 2 methods = 14700 rows" in capsys.readouterr().out
     assert sorted(p.name for p in out.iterdir()) == [".lock", "states.csv"]  # nothing simulated
     header, rows = read_states(out / "states.csv")
     assert header == ["trial_id", *STATE_COLUMNS, *SETTING_COLUMNS]
@@ -284,7 +284,7 @@ def test_dry_run_lists_the_chosen_subset(tmp_path, capsys, extra, expected):
 
     assert main(["run", "--config", str(SMOKE), "--out", str(out), "--dry-run", *extra]) == 0
 
-    assert f"{len(expected)} states x 2 methods" in capsys.readouterr().out
+    assert f"{len(expected)} trials x 2 methods" in capsys.readouterr().out
     _, rows = read_states(out / "states.csv")
     assert [int(row["trial_id"]) for row in rows] == expected
     for row in rows:

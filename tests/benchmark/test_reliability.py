@@ -256,7 +256,7 @@ def test_rows_without_run_json_resume_under_their_own_config(smoke_run, tmp_path
     (out / "run.json").unlink()
 
     assert main(["run", "--config", str(SMOKE), "--out", str(out), "--resume"]) == 0
-    assert "24 of 24 states already done" in capsys.readouterr().out
+    assert "24 of 24 trials already done" in capsys.readouterr().out
 
 
 def test_a_garbled_run_json_is_refused_on_resume(smoke_run, tmp_path, capsys):
@@ -398,7 +398,7 @@ def test_an_interrupted_run_says_how_far_it_got_and_resumes(sent, status, word, 
     info = json.loads((out / "run.json").read_text())
     assert "finished" not in info and info["interrupted"]
     done = info["trials_done"]
-    assert f"{word} after {done} of 400 states; rerun with --resume to go on" in err
+    assert f"{word} after {done} of 400 trials; rerun with --resume to go on" in err
     states = {int(row["trial_id"]) for row in csv.DictReader((out / "rows.csv").open())}
     assert done >= 1 and done <= len(states)
 
@@ -420,7 +420,7 @@ def test_states_whose_worker_died_are_run_again_on_resume(smoke_run, tmp_path, c
 
     assert main(["run", "--config", str(SMOKE), "--out", str(out), "--resume"]) == 0
 
-    assert "23 of 24 states already done, running the other 1" in capsys.readouterr().out
+    assert "23 of 24 trials already done, running the other 1" in capsys.readouterr().out
     after, before = read_csv(out / "trials.csv")[1], read_csv(smoke_run[0] / "trials.csv")[1]
     assert [without_timing(row) for row in after] == [without_timing(row) for row in before]
 
@@ -458,4 +458,4 @@ def test_a_run_json_of_another_trials_subset_resumes_as_the_rows_do(smoke_run, t
     subset = toml(tmp_path, "[run]\ntrials = [11, 234]\n")  # the smoke config but its subset
 
     assert main(["run", "--config", subset, "--out", str(out), "--resume"]) == 0
-    assert "2 of 2 states already done" in capsys.readouterr().out
+    assert "2 of 2 trials already done" in capsys.readouterr().out

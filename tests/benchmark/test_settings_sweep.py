@@ -90,7 +90,7 @@ def test_a_swept_run_carries_its_values_resumes_and_reports_by_setting(smoke_run
 
     assert main(["run", "--config", str(path), "--out", str(out), "--trials", first]) == 0
     assert main(["run", "--config", str(path), "--out", str(out), "--resume"]) == 0
-    assert "3 of 8 states already done" in capsys.readouterr().out
+    assert "3 of 8 trials already done" in capsys.readouterr().out
     rows = read_csv(out / "trials.csv")[1]
     assert [int(row["trial_id"]) for row in rows[::2]] == ids
     assert {row["setting"] for row in rows} == {

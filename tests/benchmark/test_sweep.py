@@ -70,7 +70,7 @@ def test_smoke_run_exits_0_and_reports_its_rows(smoke_run):
     _, result = smoke_run
 
     assert result.returncode == 0
-    assert f"{SMOKE_STATES} states x 2 methods" in result.stdout
+    assert f"{SMOKE_STATES} trials x 2 methods" in result.stdout
     assert "48 rows (ok 48)" in result.stdout
     assert "Traceback" not in result.stderr
 
@@ -206,7 +206,7 @@ def test_a_run_killed_with_sigkill_resumes_to_the_uninterrupted_rows(tmp_path, s
     info = json.loads((out / "run.json").read_text())
     assert info["trials_already_done"] >= 1
     done = info["trials_already_done"]
-    assert f"{done} of {len(ids)} states already done, running the other {len(ids) - done}" in (
+    assert f"{done} of {len(ids)} trials already done, running the other {len(ids) - done}" in (
         result.stdout
     )
     assert info["command"][:2] == ["tsmrpm-bench", "run"] and "--resume" in info["command"]
@@ -251,8 +251,8 @@ def test_resuming_a_finished_run_runs_nothing(smoke_run, tmp_path, capsys):
 
     assert code == 0
     printed = capsys.readouterr().out
-    assert "24 of 24 states already done, running the other 0" in printed
-    assert "ran 0 states" in printed
+    assert "24 of 24 trials already done, running the other 0" in printed
+    assert "ran 0 trials" in printed
     assert (out / "rows.csv").read_bytes() == rows_before
     assert (out / "trials.csv").read_bytes() == trials_before
     info = json.loads((out / "run.json").read_text())
