@@ -41,6 +41,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from tsmrpm_bench.camera import CameraObservation
 from tsmrpm_bench.config import BenchConfig, load_config
 from tsmrpm_bench.demonstration import load_or_record, record
 from tsmrpm_bench.methods import Method, make_plans
@@ -59,12 +60,20 @@ from tsmrpm_bench.sim.execute import Run
 from tsmrpm_bench.sim.records import Grasp, Motion, Step, root_frame
 from tsmrpm_bench.sim.scene import Scene
 from tsmrpm_bench.tasks import TASKS, to_root_frame
-from tsmrpm_bench.trial import TrialOutcome, TrialRecorder, held_twice, observe, resolve
+from tsmrpm_bench.trial import (
+    TrialOutcome,
+    TrialRecorder,
+    first_observation,
+    held_twice,
+    observe,
+    resolve,
+)
 
 ACTION_FIELDS = ("x_m", "y_m", "z_m", "yaw_rad", "grasp", "release", "end_step")
 ENVIRONMENTS = {"tsmrpm/Straighten-v0": "paper", "tsmrpm/Wind-v0": "wind"}
 MAX_YAW_RAD = 2 * np.pi  # the methods' yaws are unwrapped: a turn either way from 0
 POLICY = "policy"  # the `method` column of a policy's rows
+MAX_CLOUD_POINTS = 1024  # a camera's cloud in the observation (320 x 240 sees about 200)
 
 
 @lru_cache(maxsize=8)
@@ -91,16 +100,45 @@ def _config(config: BenchConfig | str | Path) -> BenchConfig:
 def observation_space(model: Any, nodes: int, dim: int) -> spaces.Space:
     """The space of an observation model's observations of a rope of `nodes` nodes in `dim`
     dimensions: the observed nodes (nodes, dim), root first; with dropped nodes a Dict of
-    ``points`` (zero where dropped) and ``seen`` (1 where observed)."""
+    ``points`` (zero where dropped) and ``seen`` (1 where observed). A camera's is a Dict of
+    ``cloud`` (MAX_CLOUD_POINTS, dim: the root, then the cloud, zero beyond it; a larger
+    cloud is subsampled evenly), ``seen`` (1 where ``cloud`` holds a point), ``rope`` (the
+    rope traced in it, nodes x dim; zero where tracing failed) and ``traced``."""
+    if isinstance(model, CameraObservation):
+        return spaces.Dict(
+            {
+                "cloud": spaces.Box(-np.inf, np.inf, (MAX_CLOUD_POINTS, dim), np.float64),
+                "seen": spaces.MultiBinary(MAX_CLOUD_POINTS),
+                "rope": spaces.Box(-np.inf, np.inf, (nodes, dim), np.float64),
+                "traced": spaces.MultiBinary(1),
+            }
+        )
     if not isinstance(model, NodeObservation):
         raise ValueError(
-            "Expected the node observation (records.NodeObservation), got "
+            "Expected the node or the camera observation, got "
             f"{type(model).__name__}: it has no Gymnasium observation space yet."
         )
     points = spaces.Box(-np.inf, np.inf, (nodes, dim), np.float64)
     if model.drop_fraction == 0:
         return points
     return spaces.Dict({"points": points, "seen": spaces.MultiBinary(nodes)})
+
+
+def _camera_observation(observation, segments: int) -> dict[str, np.ndarray]:
+    """A camera's observation as its space holds it (see :func:`observation_space`)."""
+    points = observation.points
+    if len(points) > MAX_CLOUD_POINTS:  # the root, then the cloud evenly subsampled
+        kept = np.linspace(1, len(points) - 1, MAX_CLOUD_POINTS - 1).round().astype(int)
+        points = points[np.concatenate([[0], kept])]
+    cloud = np.zeros((MAX_CLOUD_POINTS, points.shape[1]))
+    cloud[: len(points)] = points
+    seen = np.zeros(MAX_CLOUD_POINTS, dtype=np.int8)
+    seen[: len(points)] = 1
+    traced = observation.rope is not None or observation.ordered
+    rope = np.zeros((segments + 1, points.shape[1]))
+    if traced:
+        rope[:] = observation.rope if observation.rope is not None else observation.points
+    return {"cloud": cloud, "seen": seen, "rope": rope, "traced": np.array([traced], np.int8)}
 
 
 def reach_box(root_poses: list[tuple[float, float, float]], config: SimConfig) -> spaces.Box:
@@ -210,7 +248,7 @@ class RopeEnv(gymnasium.Env):
         rope = trial.simulation.rope
         nodes = trial.state.nodes(rope.length_m, rope.segments)
         self.recorder = TrialRecorder(trial, self.demo, self.method, registration_s=None)
-        self.observed = observe(trial, nodes, 0)
+        self.observed = first_observation(trial, nodes, self.scene)
         fixtures = self.task.fixtures(nodes, trial.simulation)
         self._run = Run.start(self.scene, nodes, trial.state.root_pose, fixtures)
         self.outcome = None
@@ -250,7 +288,7 @@ class RopeEnv(gymnasium.Env):
             completed = action[6] >= 0.5 and self._steps_done >= len(self.demo.steps)
             if ended is None and not (completed or limit):
                 nodes = run.nodes()[:, : self.dim]
-                self.observed = observe(self.trial, nodes, self._steps_done)
+                self.observed = observe(self.trial, nodes, self._steps_done, scene=self.scene)
                 return self._transition(0.0, False, False)
             truncated = ended is None and not completed  # neither severed nor done: the limit
             ended = ended or run.result()
@@ -260,7 +298,7 @@ class RopeEnv(gymnasium.Env):
             self.outcome = self.recorder.finish(ended)
             return self._transition(self._final_reward(), True, False)
         nodes = run.nodes()[:, : self.dim]
-        self.observed = observe(self.trial, nodes, self._steps_done, self._frame)
+        self.observed = observe(self.trial, nodes, self._steps_done, self._frame, scene=self.scene)
         return self._transition(0.0, False, False)
 
     def abort(self, message: str) -> tuple[Any, float, bool, bool, dict]:
@@ -394,6 +432,8 @@ class RopeEnv(gymnasium.Env):
 
     def _observation(self) -> Any:
         observed = self.observed
+        if isinstance(self.trial.observation, CameraObservation):
+            return _camera_observation(observed.observation, self.trial.simulation.rope.segments)
         points = np.zeros((self.trial.simulation.rope.segments + 1, self.dim))
         points[observed.node_indices] = observed.observation.points
         if isinstance(self.observation_space, spaces.Box):

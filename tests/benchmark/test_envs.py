@@ -185,3 +185,38 @@ def test_a_method_as_policy_gives_the_sweeps_row_over_two_steps():
         _same_row(episode.row, expected)
     finally:
         env.close()
+
+
+CAMERA = {
+    "run": {"task": "straighten", "methods": ["tps-rpm", "tsm-rpm"], "trials": [517]},
+    "observation": {"model": "camera", "depth_noise": True, "camera": {"placement": "overhead"}},
+}
+
+
+def test_a_camera_environment_observes_the_cloud_and_passes_the_checker():
+    env = gymnasium.make("tsmrpm/Straighten-v0", config=parse_config(CAMERA)).unwrapped
+    try:
+        observation, _ = env.reset(seed=0)
+        assert set(observation) == {"cloud", "seen", "rope", "traced"}
+        points = int(observation["seen"].sum())
+        assert 100 < points <= envs.MAX_CLOUD_POINTS and observation["traced"][0] == 1
+        np.testing.assert_array_equal(observation["cloud"][0], env.observed.nodes[0])
+        assert not observation["cloud"][points:].any()
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*(normalized|infinity).*")
+            check_env(env)
+    finally:
+        env.close()
+
+
+def test_a_method_as_policy_gives_the_sweeps_row_through_the_camera():
+    config = parse_config(CAMERA)
+    env = RopeEnv(config)
+    try:
+        rows = TrialRunner(config, env.demo)(517)
+        assert {row["camera"] for row in rows} == {"overhead"}
+        for expected in rows:
+            episode = MethodPolicy(env, expected["method"]).episode({"state": 517})
+            _same_row(episode.row, expected)
+    finally:
+        env.close()
