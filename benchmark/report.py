@@ -99,7 +99,10 @@ class ReportError(ValueError):
 # What a report reads of every row: these and the task's summarised scores (the rows of every
 # format hold them but the paper's distortion, which came later: optional).
 REPORTED_COLUMNS = ("trial_id", "task", "method", "registration_s", "status")
-OPTIONAL_COLUMNS = ("paper_distortion_m2",)
+OPTIONAL_COLUMNS = (
+    "paper_distortion_m2",
+    *(c.name for c in CameraObservation.measured if c.summary),  # a camera run's only
+)
 
 
 def load_trials(out: Path, partial: bool = False) -> pd.DataFrame:
@@ -177,8 +180,10 @@ def _task(name: str) -> Task:
 
 
 def _summarised(task: Task) -> tuple[Column, ...]:
-    """The task's score columns its table summarises."""
-    return tuple(column for column in task.scores if column.summary)
+    """The columns a table summarises: the task's scores, then what an observation measures
+    of itself (a camera's tracing; in the table where the rows hold it)."""
+    measured = tuple(c for c in CameraObservation.measured if c.summary)
+    return tuple(column for column in task.scores if column.summary) + measured
 
 
 def table1(
