@@ -6,15 +6,16 @@ structured-light sensor's depth noise where asked, and averaged per voxel. What 
 get (:class:`records.Observation`):
 
 - `points`: the root first (where the root gripper holds it: the robot knows its own gripper),
-  then the cloud, in the table's plane (the straightening task plans in 2D);
+  then the cloud, in the task's dimensions (the table's plane for the planar tasks);
 - `rope`: the rope traced in that cloud from the root with its known length
   (:func:`tsmrpm.trace_rope`), the rope's nodes in order, or None where tracing failed;
 - `rope_length_m` and `root_pose`, as for the nodes.
 
 The arms and grippers are in the image and hide the rope they cover. A camera that sees none
 of the rope makes the trial `unobserved` (:class:`Unobserved`). With ``camera = "nodes"`` the
-model observes the rope's nodes instead, exactly or (with `depth_noise`) with the sensor's
-noise at 1 m on each: the reference the camera's rows are compared with.
+model observes the rope's nodes instead, exactly or (with `depth_noise`) each but the root
+with isotropic Gaussian noise of the sensor's axial sigma at 1 m (1.9 mm): the reference the
+camera's rows are compared with.
 """
 
 from __future__ import annotations
@@ -93,11 +94,13 @@ class CameraObservation:
             raise ValueError(f"Expected `camera` in {CAMERAS}, got {self.camera!r}.")
         for name in ("width", "height"):
             value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"Expected `{name}` a positive number of pixels, got {value!r}.")
         if self.width * self.height > MAX_PIXELS:
-            size = f"{self.width}x{self.height}"
-            raise ValueError(f"Expected at most {MAX_PIXELS} pixels, got {size}.")
+            size = f"{self.width} x {self.height}"
+            raise ValueError(
+                f"Expected `width` x `height` at most {MAX_PIXELS} pixels, got {size}."
+            )
         if not 1.0 <= self.fov_deg <= 170.0:
             raise ValueError(f"Expected `fov_deg` in [1, 170], got {self.fov_deg}.")
         if not 0.0 <= self.voxel_m <= 0.05:
@@ -111,13 +114,19 @@ class CameraObservation:
             )
         if custom:
             assert self.position is not None and self.target is not None
+            for name in ("position", "target"):
+                if len(getattr(self, name)) != 3:
+                    raise ValueError(f"Expected `{name}` (x, y, z), got {getattr(self, name)}.")
             if self.position[2] <= 0.0:
                 raise ValueError(
                     "Expected the camera's `position` above the table (z > 0), got "
                     f"{self.position}."
                 )
             if math.dist(self.position, self.target) < 1e-3:
-                raise ValueError("Expected the camera's `target` away from its `position`.")
+                raise ValueError(
+                    "Expected the camera's `target` at least 1 mm from its `position`, got "
+                    f"{self.target} and {self.position}."
+                )
 
     def observe(
         self,
@@ -132,15 +141,14 @@ class CameraObservation:
             return self._nodes(nodes, rng, rope_length_m, root_pose)
         if scene is None:
             raise ValueError("Expected the scene to render: the camera observes a built scene.")
-        cloud, segments = self._cloud(scene, rng, root_pose)
+        cloud, segments = self.cloud(scene, rng, root_pose)
         if len(cloud) == 0:
             raise Unobserved(f"the {self.camera} camera sees none of the rope")
-        dim = nodes.shape[1]
-        points = np.vstack([nodes[:1, :dim], cloud[:, :dim]])
+        points = with_root(nodes, cloud)
         # A grasp of a cloud point takes the rope where that point is: its nearest node.
         nearest = _nearest_nodes(cloud, segments, scene.rope.nodes())
         node_indices = np.concatenate([[0], nearest])
-        rope, distance, error = self._trace(points, nodes, rope_length_m)
+        rope, distance, error = self.trace(points, nodes, rope_length_m)
         observation = Observation(points, rope_length_m, root_pose, rope=rope, ordered=False)
         measured = {"cloud_points": len(cloud), "trace_distance_m": distance, "trace_error": error}
         return Observed(observation, node_indices, nodes, measured=measured)
@@ -156,9 +164,11 @@ class CameraObservation:
         assert position is not None and target is not None
         return camera.mounted(root_pose, position, target, self.width, self.height, self.fov_deg)
 
-    def _cloud(self, scene, rng, root_pose) -> tuple[np.ndarray, np.ndarray]:
-        """The rope's points (K, 3) and the rope segment each shows (K,)."""
+    def cloud(self, scene, rng, root_pose) -> tuple[np.ndarray, np.ndarray]:
+        """The rope's points (K, 3) in `scene` as this camera sees them, averaged in voxels
+        of the root frame, and the rope segment each shows (K,)."""
         from tsmrpm_bench.sim import camera
+        from tsmrpm_bench.sim.records import root_frame
 
         pose = self.pose(root_pose)
         image = camera.render(scene.client, pose)
@@ -168,9 +178,13 @@ class CameraObservation:
             depth = depth + rng.normal(0.0, camera.structured_light_sigma_m(depth))
         points = camera.back_project(pose, depth, rows, columns)
         segments = image.link[rows, columns] + 1  # link -1 is the base: segment 0
-        return _voxel_means(points, segments, self.voxel_m)
+        origin, rotation = root_frame(root_pose)
+        points[:, :2] = (points[:, :2] - origin) @ rotation
+        means, labels = _voxel_means(points, segments, self.voxel_m)
+        means[:, :2] = means[:, :2] @ rotation.T + origin
+        return means, labels
 
-    def _trace(self, points, nodes, rope_length_m):
+    def trace(self, points, nodes, rope_length_m):
         """The rope traced from the root (or None) and its distance to the true rope."""
         try:
             rope = trace_rope(points[1:], points[0], rope_length_m, nodes=len(nodes))
@@ -188,6 +202,13 @@ class CameraObservation:
         observation = Observation(noisy, rope_length_m, root_pose)
         measured = {"cloud_points": len(nodes) - 1, "trace_distance_m": None, "trace_error": ""}
         return Observed(observation, np.arange(len(nodes)), nodes, measured=measured)
+
+
+def with_root(nodes: np.ndarray, cloud: np.ndarray) -> np.ndarray:
+    """The observed points: the root (node 0, where its gripper holds it), then the cloud, in
+    the dimensions of `nodes`."""
+    dim = nodes.shape[1]
+    return np.vstack([nodes[:1, :dim], cloud[:, :dim]])
 
 
 def _voxel_means(points: np.ndarray, labels: np.ndarray, voxel_m: float):

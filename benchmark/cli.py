@@ -136,7 +136,7 @@ def _sweep(args: argparse.Namespace, config, ids: list[int]) -> dict:
                 flush=True,
             )
 
-    workers = min(args.workers or os.cpu_count() or 1, len(ids))  # no more than states
+    workers = min(args.workers or os.cpu_count() or 1, len(ids))  # no more than trials
     head = f"{args.config}: {_counts(config, ids)}, task {config.task}"
     if args.executor == "process":
         print(f"{head}, {workers} workers -> {args.out}", flush=True)
@@ -511,7 +511,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--observed",
         action="store_true",
         help="register onto what the config's trials observe instead (a camera's cloud, and "
-        "the rope traced in it), every --every-th of its trials, per setting",
+        "the rope traced in it): every --every-th trial of the config's list, per setting",
     )
     quality.set_defaults(handler=_registration_quality)
 

@@ -162,8 +162,12 @@ class BenchConfig:
         top level; `method_settings` and `sweep` only where there are some."""
         data = _plain(dataclasses.asdict(self))
         data.update(data.pop("observation"))
-        if type(self.observation) is not TASKS.get(self.task).observation_model:
-            data["observation_model"] = _MODEL_NAMES[type(self.observation)]
+        model = type(self.observation)
+        if model is not TASKS.get(self.task).observation_model:
+            if model not in _MODEL_NAMES:
+                raise ValueError(f"Expected an observation model of {list(OBSERVATION_MODELS)}, "
+                                 f"got {model.__name__}.")  # fmt: skip
+            data["observation_model"] = _MODEL_NAMES[model]
         for optional in ("method_settings", "sweep"):
             if not data[optional]:
                 del data[optional]
@@ -187,9 +191,13 @@ class BenchConfig:
         rope = RopeConfig(**simulation.pop("rope"))
         for name in ("root_arm_base", "free_arm_base"):
             simulation[name] = tuple(simulation[name])
-        model = OBSERVATION_MODELS.get(
-            data.get("observation_model", ""), TASKS.get(data["task"]).observation_model
-        )
+        named = data.get("observation_model")
+        if named is not None and named not in OBSERVATION_MODELS:
+            raise ValueError(
+                f"Expected `observation_model` among {', '.join(OBSERVATION_MODELS)}, got "
+                f"{named!r}."
+            )
+        model = OBSERVATION_MODELS[named] if named else TASKS.get(data["task"]).observation_model
         observation = model(**{f.name: _tupled(data[f.name]) for f in dataclasses.fields(model)
                                if f.name in data})  # fmt: skip
         return cls(
@@ -294,7 +302,7 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
     return config
 
 
-def _swept(section: str, table: dict, source: str, sweep: list, model=None) -> dict:
+def _swept(section: str, table: dict, source: str, sweep: list, model=NodeObservation) -> dict:
     """`table` with each list of values replaced by its first; the lists of several values,
     each value checked on its own, appended to `sweep` as ("section.key", values)."""
     scalars = _first_values(table)
@@ -468,14 +476,19 @@ def _observation_model(table: dict, source: str) -> tuple[type, dict]:
     fields = {f.name for f in dataclasses.fields(model)}
     camera = table.pop("camera", None)
     if camera is not None:
-        if model is not CameraObservation or not isinstance(camera, dict):
+        if model is not CameraObservation:
             raise ConfigError(f"{source}: [observation.camera] needs observation.model = 'camera'")
+        if not isinstance(camera, dict):
+            raise ConfigError(
+                f"{source}: observation.camera must be a table, [observation.camera], of "
+                f"{', '.join(sorted(_CAMERA_KEYS))}"
+            )
         for key, value in camera.items():
             if key not in _CAMERA_KEYS:
                 raise ConfigError(f"{source}: unknown key '{key}' in [observation.camera]")
             if key in ("position", "target"):
                 if not (isinstance(value, list) and len(value) == 3
-                        and all(isinstance(v, int | float) for v in value)):  # fmt: skip
+                        and all(_is_number(v) for v in value)):  # fmt: skip
                     raise ConfigError(
                         f"{source}: observation.camera.{key} must be [x, y, z] in metres"
                     )
@@ -492,11 +505,39 @@ def _observation_model(table: dict, source: str) -> tuple[type, dict]:
     return model, table
 
 
+# The camera model's settings: their types, and where a config sets them.
+_CAMERA_TYPES: dict[str, tuple[type, str]] = {
+    "camera": (str, "observation.camera.placement"),
+    "width": (int, "observation.camera.width"),
+    "height": (int, "observation.camera.height"),
+    "fov_deg": (float, "observation.camera.fov_deg"),
+    "depth_noise": (bool, "observation.depth_noise"),
+    "voxel_m": (float, "observation.voxel_m"),
+}
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
 def _model_settings(model, table: dict, source: str):
     """The observation model with `table`'s settings; ConfigError naming the one that is
-    out of range."""
-    if model is NodeObservation or model is None:
+    out of range or of the wrong type."""
+    if model is NodeObservation:
         return NodeObservation(**_observation(table, source))
+    for key, value in table.items():
+        if key not in _CAMERA_TYPES:
+            continue  # position and target: checked as they are read
+        kind, name = _CAMERA_TYPES[key]
+        wrong = (
+            (kind is bool and not isinstance(value, bool))
+            or (kind is int and (isinstance(value, bool) or not isinstance(value, int)))
+            or (kind is float and not _is_number(value))
+            or (kind is str and not isinstance(value, str))
+        )
+        if wrong:
+            expected = {bool: "true or false", int: "an integer", float: "a number", str: "a name"}
+            raise ConfigError(f"{source}: {name} must be {expected[kind]}, got {value!r}")
     try:
         return model(**table)
     except (TypeError, ValueError) as error:

@@ -34,7 +34,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from tsmrpm_bench.methods import register_method, tangent_plan, traced, warped_plan
+from tsmrpm_bench.methods import (
+    register_method,
+    tangent_plan,
+    traced,
+    unless_traced,
+    warped_plan,
+)
 from tsmrpm_bench.records import Demonstration, DemoStep, Observation, Plan
 
 from tsmrpm import CPDConfig, CPDRegistration, cpd, cpd_transfer, tsm_transfer
@@ -99,8 +105,7 @@ class TsmCpd:
         return CPDRequest(self.config)
 
     def registration_for(self, observation: Observation) -> CPDRequest | None:
-        """Of a cloud with a traced rope, none shared: the transfer registers onto the rope."""
-        return None if observation.rope is not None else self.registration()
+        return unless_traced(self.registration(), observation)
 
     def plan(
         self,

@@ -41,7 +41,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from tsmrpm_bench.camera import CameraObservation
+from tsmrpm_bench.camera import CameraObservation, Unobserved
 from tsmrpm_bench.config import BenchConfig, load_config
 from tsmrpm_bench.demonstration import load_or_record, record
 from tsmrpm_bench.methods import Method, make_plans
@@ -97,14 +97,15 @@ def _config(config: BenchConfig | str | Path) -> BenchConfig:
     return load_config(configs.resolve(config))
 
 
-def observation_space(model: Any, nodes: int, dim: int) -> spaces.Space:
-    """The space of an observation model's observations of a rope of `nodes` nodes in `dim`
-    dimensions: the observed nodes (nodes, dim), root first; with dropped nodes a Dict of
+def observation_space(models: list[Any], nodes: int, dim: int) -> spaces.Space:
+    """The space of the observations of a rope of `nodes` nodes in `dim` dimensions by the
+    config's observation `models` (one per swept setting): the observed nodes (nodes, dim),
+    root first; where a setting drops nodes a Dict of
     ``points`` (zero where dropped) and ``seen`` (1 where observed). A camera's is a Dict of
     ``cloud`` (MAX_CLOUD_POINTS, dim: the root, then the cloud, zero beyond it; a larger
     cloud is subsampled evenly), ``seen`` (1 where ``cloud`` holds a point), ``rope`` (the
     rope traced in it, nodes x dim; zero where tracing failed) and ``traced``."""
-    if isinstance(model, CameraObservation):
+    if all(isinstance(model, CameraObservation) for model in models):
         return spaces.Dict(
             {
                 "cloud": spaces.Box(-np.inf, np.inf, (MAX_CLOUD_POINTS, dim), np.float64),
@@ -113,13 +114,14 @@ def observation_space(model: Any, nodes: int, dim: int) -> spaces.Space:
                 "traced": spaces.MultiBinary(1),
             }
         )
-    if not isinstance(model, NodeObservation):
+    if not all(isinstance(model, NodeObservation) for model in models):
+        names = sorted({type(model).__name__ for model in models})
         raise ValueError(
-            "Expected the node or the camera observation, got "
-            f"{type(model).__name__}: it has no Gymnasium observation space yet."
+            f"Expected the node or the camera observation, got {', '.join(names)}: it has no "
+            "Gymnasium observation space yet."
         )
     points = spaces.Box(-np.inf, np.inf, (nodes, dim), np.float64)
-    if model.drop_fraction == 0:
+    if all(model.drop_fraction == 0 for model in models):
         return points
     return spaces.Dict({"points": points, "seen": spaces.MultiBinary(nodes)})
 
@@ -226,9 +228,9 @@ class RopeEnv(gymnasium.Env):
         states = [self.config.states[index] for index in indices]
         rope = simulation.rope
         self.dim = states[0].nodes(rope.length_m, rope.segments).shape[1]
-        self.observation_space = observation_space(
-            self.config.observation, rope.segments + 1, self.dim
-        )
+        size = len(self.config.states)
+        models = [self.config.trial(k * size).observation for k in range(len(self.config.settings))]
+        self.observation_space = observation_space(models, rope.segments + 1, self.dim)
         self.action_space = reach_box([state.root_pose for state in states], simulation)
         self.scene = Scene(simulation)
         self.outcome: TrialOutcome | None = None
@@ -241,7 +243,9 @@ class RopeEnv(gymnasium.Env):
     ) -> tuple[Any, dict]:
         """Place a test state: ``options={"state": trial_id}`` (a trial id of the config, or
         one of its task's states), else one of the config's trials drawn by the seeded
-        generator. The rope settles as it does before a sweep's first step."""
+        generator. The rope settles as it does before a sweep's first step. Raises
+        :class:`camera.Unobserved` where a camera sees none of the rope (the sweep's row is
+        then `unobserved`)."""
         super().reset(seed=seed)
         trial_id = self._trial_id(dict(options or {}))
         self.trial = trial = self.config.trial(trial_id)
@@ -288,7 +292,10 @@ class RopeEnv(gymnasium.Env):
             completed = action[6] >= 0.5 and self._steps_done >= len(self.demo.steps)
             if ended is None and not (completed or limit):
                 nodes = run.nodes()[:, : self.dim]
-                self.observed = observe(self.trial, nodes, self._steps_done, scene=self.scene)
+                try:
+                    self.observed = observe(self.trial, nodes, self._steps_done, scene=self.scene)
+                except Unobserved as error:
+                    return self._failed(Status.UNOBSERVED, str(error))
                 return self._transition(0.0, False, False)
             truncated = ended is None and not completed  # neither severed nor done: the limit
             ended = ended or run.result()
@@ -298,7 +305,12 @@ class RopeEnv(gymnasium.Env):
             self.outcome = self.recorder.finish(ended)
             return self._transition(self._final_reward(), True, False)
         nodes = run.nodes()[:, : self.dim]
-        self.observed = observe(self.trial, nodes, self._steps_done, self._frame, scene=self.scene)
+        try:
+            self.observed = observe(
+                self.trial, nodes, self._steps_done, self._frame, scene=self.scene
+            )
+        except Unobserved as error:
+            return self._failed(Status.UNOBSERVED, str(error))
         return self._transition(0.0, False, False)
 
     def abort(self, message: str) -> tuple[Any, float, bool, bool, dict]:
@@ -571,7 +583,11 @@ class MethodPolicy:
         from threadpoolctl import threadpool_limits
 
         started = time.perf_counter()
-        self.env.reset(options=dict(options or {}))
+        try:
+            self.env.reset(options=dict(options or {}))
+        except Unobserved as error:  # the sweep's row: unobserved, nothing planned
+            row = self.env.recorder.row(status=Status.UNOBSERVED, error=str(error))
+            return PolicyEpisode(row.replace(wall_s=time.perf_counter() - started), 0.0, 0)
         self.reset()
         total, waypoints, done = 0.0, 0, False
         with threadpool_limits(1):  # the scores' registrations as in the sweep's workers

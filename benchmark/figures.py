@@ -603,7 +603,7 @@ def camera_trial(
     among the rows a camera (not the nodes) observed, with depth noise where some had it."""
     from tsmrpm_bench.methods import make_plans
     from tsmrpm_bench.sim import camera as sim_camera
-    from tsmrpm_bench.trial import observe
+    from tsmrpm_bench.trial import first_observation
 
     seen = trials[trials["camera"].astype(str) != "nodes"]
     if "depth_noise" in seen and seen["depth_noise"].astype(bool).any():
@@ -616,10 +616,8 @@ def camera_trial(
     nodes = trial.state.nodes(rope.length_m, rope.segments)
     model = trial.observation
     with Scene(trial.simulation) as scene:
-        task = TASKS.get(trial.task)
-        scene.build(nodes, trial.state.root_pose, task.fixtures(nodes, trial.simulation))
+        observed = first_observation(trial, nodes, scene)
         image = sim_camera.render(scene.client, model.pose(trial.state.root_pose))
-        observed = observe(trial, nodes, 0, scene=scene)
     observation = observed.observation
     plans = make_plans(trial.methods, demo, 0, observation)
     fig, axes = plt.subplots(1, 4, figsize=(17, 4.4), constrained_layout=True)

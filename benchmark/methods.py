@@ -88,6 +88,7 @@ class Method(Protocol[RegistrationT]):
 
 METHODS: Registry[Method[Any]] = Registry("method")
 MethodT = TypeVar("MethodT", bound=Method[Any])
+RequestT = TypeVar("RequestT")
 
 
 def register_method(method: MethodT) -> MethodT:
@@ -156,6 +157,12 @@ def requested(method: Method[Any], observation: Observation) -> Request[Any] | N
     `registration()`."""
     chooser = getattr(method, "registration_for", None)
     return chooser(observation) if chooser is not None else method.registration()
+
+
+def unless_traced(request: RequestT | None, observation: Observation) -> RequestT | None:
+    """`request`, unless `observation` holds a rope traced in a cloud: a tangent mapping
+    then registers onto that rope itself, and shares nothing."""
+    return None if observation.rope is not None else request
 
 
 def traced(observation: Observation) -> np.ndarray:
@@ -287,8 +294,7 @@ class TsmRpm:
         return RegistrationRequest(self.rpm, _root_pairs(self.anchored))
 
     def registration_for(self, observation: Observation) -> RegistrationRequest | None:
-        """Of a cloud with a traced rope, none shared: the transfer registers onto the rope."""
-        return None if observation.rope is not None else self.registration()
+        return unless_traced(self.registration(), observation)
 
     def plan(
         self,

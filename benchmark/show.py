@@ -45,13 +45,13 @@ def run_of(run: Path) -> tuple[BenchConfig, Path | None]:
     if not (Path(run) / RUN).is_file():
         raise FolderError(f"{run} is not a run folder: expected {Path(run) / RUN}")
     info = read_json(Path(run) / RUN)
+    load_plugins(tuple((info.get("config") or {}).get("plugins", ())))  # their tasks, methods
     try:
         config = BenchConfig.from_dict(info["config"])
     except (TypeError, KeyError, ValueError) as error:
         raise FolderError(
             f"{Path(run) / RUN}: its config cannot be read by this version ({error})"
         ) from None
-    load_plugins(config.plugins)
     demos = Path(run) / DEMOS
     return config, demos if (demos / f"{config.task}.npz").exists() else None
 

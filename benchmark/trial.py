@@ -204,7 +204,7 @@ def resolve(plan: Plan, observed: Observed, segments: int) -> Step:
         on_rope = grasp.on == "rope"
         node = int(grasp.index if on_rope else observed.node_indices[grasp.index])
         if not 0 <= node <= segments:
-            raise ValueError(f"Expected the plan's grasp on a rope node in [1, {segments}], "
+            raise ValueError(f"Expected the plan's grasp on a rope node in [0, {segments}], "
                              f"got node {node}.")  # fmt: skip
         grasps.append(Grasp(grasp.arm, node, grasp.yaw, grasp.rigid))
     return Step(plan.releases, tuple(grasps), plan.motions)
@@ -236,7 +236,10 @@ class _MethodTrial(TrialRecorder):
             else:
                 assert run is not None  # the first step started it
                 nodes_now = run.nodes()[:, : first.nodes.shape[1]]
-                observed = observe(self.trial, nodes_now, index, scene=self.scene)
+                try:
+                    observed = observe(self.trial, nodes_now, index, scene=self.scene)
+                except Unobserved as error:
+                    return self.failed(Status.UNOBSERVED, str(error), run)
             if index > 0:
                 planned = make_plans((method,), self.demo, index, observed.observation)[method.name]
             self.observed.append(observed)

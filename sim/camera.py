@@ -38,13 +38,14 @@ class CameraPose:
     width: int
     height: int
     fov_deg: float
+    # The image's up where the camera looks straight down (else world z): the root's heading.
+    down_up: tuple[float, float, float] = (1.0, 0.0, 0.0)
 
     def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The camera's forward, right and up unit vectors (world)."""
         forward = np.subtract(self.target, self.eye).astype(float)
         forward /= np.linalg.norm(forward)
-        # World z is up, unless the camera looks straight down: then the image's up is +y.
-        hint = np.array([0.0, 1.0, 0.0]) if abs(forward[2]) > 0.999 else np.array([0.0, 0, 1])
+        hint = np.array(self.down_up) if abs(forward[2]) > 0.999 else np.array([0.0, 0, 1])
         right = np.cross(forward, hint)
         right /= np.linalg.norm(right)
         return forward, right, np.cross(right, forward)
@@ -59,14 +60,15 @@ def mounted(
     fov_deg: float,
 ) -> CameraPose:
     """The camera at `position` looking at `target`, both in the root frame of `root_pose`
-    (x, y, heading), as a pose in the world."""
+    (x, y, heading), as a pose in the world: its image turns with the root, so that every
+    state is seen the same way."""
     x, y, heading = root_pose
     c, s = math.cos(heading), math.sin(heading)
 
     def world(point):
         return (x + c * point[0] - s * point[1], y + s * point[0] + c * point[1], point[2])
 
-    return CameraPose(world(position), world(target), width, height, fov_deg)
+    return CameraPose(world(position), world(target), width, height, fov_deg, (c, s, 0.0))
 
 
 @dataclass(frozen=True)

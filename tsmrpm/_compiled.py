@@ -10,12 +10,13 @@ when the system is rank deficient or badly conditioned. Results agree with the r
 rounding (about 1e-13 on the grid ropes).
 
 Importing this module imports numba (about 0.3 s). The kernels are compiled on their first use
-on a machine (about 15 s here, once) and cached on disk (``cache=True``): later processes load
+on a machine (16-18 s here, once) and cached on disk (``cache=True``): later processes load
 them in under a second. To keep that first compile short the kernels are plain loops: no
 array expressions (each compiles numba's shape checks and their error messages), no numba
-linear algebra (its LAPACK bindings took 20 of the 45 s this once cost). The two BLAS and
-LAPACK calls left, the normal matrix from 48 unknowns on and the rank-deficient fallback,
-leave the compiled code for SciPy's (``objmode``), the library numba's own would call.
+linear algebra (its LAPACK bindings took 20 of the 45 s this once cost). The BLAS and LAPACK
+calls left, the bending matrix once per call (:func:`bending_matrix`), the normal matrix from 48
+unknowns on and the rank-deficient fallback, are SciPy's, the library numba's own bindings
+call, made outside the compiled code (``objmode`` inside it).
 """
 
 from __future__ import annotations
@@ -447,7 +448,7 @@ def _warp(solution, n_gamma, null_space, kernel_matrix, u, basis_shift, basis_sc
 
 
 @njit(cache=True, nogil=True)
-def _anneal(
+def anneal(
     x,
     y,
     linears,
@@ -598,9 +599,6 @@ def _transposed(a):
     return out
 
 
-def anneal(*arguments):
-    """:func:`_anneal` with the bending matrix of `bending_root` (the argument before the
-    last) formed by BLAS as numba's matrix product forms it."""
-    *head, bending_root, design = arguments
-    bending = np.ascontiguousarray(_blas.dgemm(1.0, bending_root.T, bending_root.T, trans_b=1).T)
-    return _anneal(*head, bending_root, bending, design)
+def bending_matrix(bending_root: np.ndarray) -> np.ndarray:
+    """bending_root.T @ bending_root by BLAS, called as numba's matrix product calls it."""
+    return np.ascontiguousarray(_blas.dgemm(1.0, bending_root.T, bending_root.T, trans_b=1).T)

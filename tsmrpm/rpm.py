@@ -649,34 +649,35 @@ class _Phases:
     def _run_compiled(self, first, stop) -> np.ndarray:
         config, basis, x = self.config, self.basis, self.x
         norm = basis.normalisation
-        self.weights, self.linears, self.translations, self.warped, matches = (
-            compiled_kernels().anneal(
-                np.ascontiguousarray(x),
-                np.ascontiguousarray(self.y),
-                np.ascontiguousarray(self.linears),
-                np.ascontiguousarray(self.translations),
-                np.ascontiguousarray(self.warped),
-                np.ascontiguousarray(self.weights),
-                first,
-                stop,
-                self.temperatures,
-                self.lambdas,
-                config.inner_iterations,
-                float(config.outlier_distance),
-                config.sinkhorn_iterations,
-                float(config.sinkhorn_tol),
-                np.broadcast_to(np.asarray(self.capacity, dtype=float), len(self.y)).copy(),
-                float(config.affine_regularization),
-                np.ascontiguousarray(self.pairs, dtype=np.int64).reshape(-1, 2),
-                norm.shift,
-                float(norm.scale),
-                2 if x.shape[1] == 2 else 1,
-                (basis.source - norm.shift) / norm.scale,
-                basis.kernel_matrix,
-                np.ascontiguousarray(basis.null_space),
-                np.ascontiguousarray(basis.bending_root),
-                np.ascontiguousarray(basis.design),
-            )
+        kernels = compiled_kernels()
+        bending_root = np.ascontiguousarray(basis.bending_root)
+        self.weights, self.linears, self.translations, self.warped, matches = kernels.anneal(
+            np.ascontiguousarray(x),
+            np.ascontiguousarray(self.y),
+            np.ascontiguousarray(self.linears),
+            np.ascontiguousarray(self.translations),
+            np.ascontiguousarray(self.warped),
+            np.ascontiguousarray(self.weights),
+            first,
+            stop,
+            self.temperatures,
+            self.lambdas,
+            config.inner_iterations,
+            float(config.outlier_distance),
+            config.sinkhorn_iterations,
+            float(config.sinkhorn_tol),
+            np.broadcast_to(np.asarray(self.capacity, dtype=float), len(self.y)).copy(),
+            float(config.affine_regularization),
+            np.ascontiguousarray(self.pairs, dtype=np.int64).reshape(-1, 2),
+            norm.shift,
+            float(norm.scale),
+            2 if x.shape[1] == 2 else 1,
+            (basis.source - norm.shift) / norm.scale,
+            basis.kernel_matrix,
+            np.ascontiguousarray(basis.null_space),
+            bending_root,
+            kernels.bending_matrix(bending_root),
+            np.ascontiguousarray(basis.design),
         )
         return matches
 

@@ -4,9 +4,8 @@
 the points ahead of it (a direction-constrained walk, as in the skeleton tracers of cable
 and wire perception, e.g. Keipour, Bandari and Schaal, "Deformable one-dimensional object
 detection for routing and manipulation", RA-L 2022), bridging hidden stretches along its
-heading, then fits the walked chain to the cloud with its segment lengths fixed (the
-length-preserving projection of position-based dynamics, Mueller et al., JVCIR 2007), which
-pulls it onto the centreline and into corners the walk has cut.
+heading and turning sharp corners at their tip, then resamples the walk to the rope's nodes
+at equal arc lengths.
 """
 
 from __future__ import annotations

@@ -118,7 +118,7 @@ def camera_cost(states: int = 5, placement: str = "overhead") -> dict:
     import dataclasses
 
     from tsmrpm_bench import configs
-    from tsmrpm_bench.camera import CameraObservation
+    from tsmrpm_bench.camera import CameraObservation, with_root
     from tsmrpm_bench.config import load_config
     from tsmrpm_bench.demonstration import load_or_record
     from tsmrpm_bench.trial import observe, run_trial
@@ -139,10 +139,9 @@ def camera_cost(states: int = 5, placement: str = "overhead") -> dict:
             scene.build(nodes, trial.state.root_pose)
             started = time.process_time()
             rng = np.random.default_rng(0)
-            cloud, _ = model._cloud(scene, rng, trial.state.root_pose)
+            cloud, _ = model.cloud(scene, rng, trial.state.root_pose)
             rendered = time.process_time()
-            points = np.vstack([nodes[:1], cloud[:, :2]])
-            model._trace(points, nodes, rope.length_m)
+            model.trace(with_root(nodes, cloud), nodes, rope.length_m)
             render.append(rendered - started)
             trace.append(time.process_time() - rendered)
             # The camera's trial observes through the same path (warming its first call).

@@ -76,13 +76,19 @@ def evaluate_observed(config, trial_id: int, scene) -> list[dict]:
     """Register the training rope onto what trial `trial_id` of `config` observes (a camera's
     cloud, or the nodes), as TPS-RPM does, and onto the rope traced in a cloud, as TSM-RPM
     does; each registration is good as on the nodes, a cloud point counting as the rope node
-    nearest it. One row per registration."""
+    nearest it. One row per registration; a trial whose camera sees none of the rope is one
+    row, not good."""
+    from tsmrpm_bench.camera import Unobserved
     from tsmrpm_bench.trial import first_observation
 
     trial = config.trial(trial_id)
     rope = trial.simulation.rope
     nodes = trial.state.nodes(rope.length_m, rope.segments)
-    observed = first_observation(trial, nodes, scene)
+    try:
+        observed = first_observation(trial, nodes, scene)
+    except Unobserved:
+        return [{"trial_id": trial_id, "setting": trial.setting, "target": "unobserved",
+                 "points": 0, "good": False, "ends_right": False, "no_fold": False}]  # fmt: skip
     observation = observed.observation
     training = TRAINING_STATE.nodes(rope.length_m, rope.segments)
     targets = {"onto the observation": (observation.points, observed.node_indices)}

@@ -54,6 +54,21 @@ def test_a_camera_that_cannot_be_is_a_config_error(camera, match):
         _config(**camera)
 
 
+@pytest.mark.parametrize(
+    ("observation", "match"),
+    [
+        ({"depth_noise": "yes"}, "observation.depth_noise must be true or false"),
+        ({"voxel_m": "fine"}, "observation.voxel_m must be a number"),
+        ({"camera": {"fov_deg": "wide"}}, "observation.camera.fov_deg must be a number"),
+        ({"camera": {"width": True}}, "observation.camera.width must be an integer"),
+        ({"camera": "overhead"}, r"observation.camera must be a table"),
+    ],
+)
+def test_a_camera_setting_of_the_wrong_type_is_named(observation, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_config({**CAMERA, "observation": {"model": "camera", **observation}})
+
+
 def test_camera_settings_need_the_camera_model_and_nodes_settings_the_nodes_model():
     with pytest.raises(ConfigError, match="observation.model = 'camera'"):
         parse_config({**CAMERA, "observation": {"camera": {"placement": "overhead"}}})

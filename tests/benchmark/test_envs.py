@@ -220,3 +220,14 @@ def test_a_method_as_policy_gives_the_sweeps_row_through_the_camera():
             _same_row(episode.row, expected)
     finally:
         env.close()
+
+
+def test_a_swept_drop_fraction_gives_the_masked_space_to_every_setting():
+    config = parse_config({"run": {"trials": [11]}, "observation": {"drop_fraction": [0.0, 0.2]}})
+    env = RopeEnv(config)
+    try:
+        assert set(env.observation_space.spaces) == {"points", "seen"}
+        observation, _ = env.reset(options={"state": 11})  # the setting without drops
+        assert observation["seen"].all()
+    finally:
+        env.close()

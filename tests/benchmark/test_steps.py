@@ -66,6 +66,12 @@ def test_report_builds_its_table_from_the_task_scores(two_step_run, capsys):
     assert "`middle_error_m`" in (two_step_run / "README.md").read_text()
 
 
+def test_show_replays_a_plug_in_task_s_run_folder(two_step_run, capsys):
+    # The run's plug-ins load before its config is read back from run.json.
+    assert main(["show", str(two_step_run), "--trial", "1", "--method", "tsm-rpm"]) == 0
+    assert "pull-middle" in capsys.readouterr().out
+
+
 def test_compare_and_show_take_it(two_step_run, config_file, tmp_path, capsys):
     assert main(["compare", str(two_step_run), str(two_step_run)]) == 0
     assert "rows identical" in capsys.readouterr().out

@@ -81,3 +81,18 @@ def test_an_arm_between_camera_and_rope_hides_it():
 def test_structured_light_noise_grows_with_the_square_of_depth():
     sigma = camera.structured_light_sigma_m(np.array([0.4, 1.0, 2.0]))
     np.testing.assert_allclose(sigma, [0.0012, 0.0012 + 0.0019 * 0.36, 0.0012 + 0.0019 * 2.56])
+
+
+def test_the_mounted_camera_turns_with_the_root():
+    # The same rope in the root frame, the root turned by 45 degrees: the fixture, the rope
+    # and the camera turn together, so the camera sees the rope the same way.
+    masks = []
+    for heading in (0.0, np.pi / 4):
+        c, s = np.cos(heading), np.sin(heading)
+        nodes = STATE.nodes() @ np.array([[c, s], [-s, c]])
+        with Scene() as scene:
+            scene.build(nodes, (0.0, 0.0, heading))
+            image = camera.render(scene.client, _view("overhead", root_pose=(0.0, 0.0, heading)))
+            masks.append(image.body == scene.rope.body)
+    overlap = (masks[0] & masks[1]).sum() / (masks[0] | masks[1]).sum()
+    assert overlap > 0.8  # rasterisation at another angle moves edge pixels only

@@ -10,6 +10,7 @@ from tsmrpm import (
     RPMConfig,
     fit_tps,
     orthogonalize,
+    polyline_distance,
     resample_curve,
     shape_distortion,
     shape_rms_distance,
@@ -17,6 +18,7 @@ from tsmrpm import (
     tps_rpm,
     tps_rpm_many,
     tps_transfer,
+    trace_rope,
     tsm_transfer,
     unit_tangents,
 )
@@ -143,6 +145,8 @@ VALID = {
     RPMConfig: {},
     cpd: {"source": ROPE, "target": BENT},
     cpd_transfer: {"train_points": ROPE, "test_points": BENT, "positions": ROPE},
+    trace_rope: {"cloud": BENT, "root": BENT[0], "length": 0.4},
+    polyline_distance: {"a": ROPE, "b": BENT},
 }
 
 REAL = "to be a real numeric array, got"
@@ -158,6 +162,14 @@ def row(function, arguments, error, message, marks=()):
 CPD_CONFIG = r"Expected `config` to be an instance of CPDConfig, got dict; use CPDConfig"
 
 REJECTED = [
+    row(trace_rope, {"cloud": BENT[:0]}, ValueError, "`cloud` to have at least 1 points, got 0"),
+    row(trace_rope, {"cloud": BENT + np.nan}, ValueError, "`cloud` to contain only finite"),
+    row(trace_rope, {"root": np.zeros(3)}, ValueError, r"`root` to have shape \(2\)"),
+    row(trace_rope, {"length": -1.0}, ValueError, "`length` to be a finite number > 0"),
+    row(trace_rope, {"nodes": 1}, ValueError, r"`nodes` to be an integer in \[2, 10000\]"),
+    row(trace_rope, {"root": BENT[0] + 5.0}, ValueError, "`root` within `max_gap`"),
+    row(polyline_distance, {"a": ROPE[:1]}, ValueError, "`a` to have at least 2 points, got 1"),
+    row(polyline_distance, {"b": np.zeros((3, 3))}, ValueError, r"`b` to have shape \(N, 2\)"),
     # cpd and cpd_transfer: the same rules as TPS-RPM's.
     row(cpd, {"source": ROPE + 0j}, ValueError, f"`source` {REAL} complex128"),
     row(cpd, {"target": BENT * HUGE}, ValueError, f"`target` {MAGNITUDE}"),
