@@ -13,7 +13,8 @@ $(BIN)/python:
 
 # A strict editable install: build/__editable__.* mirrors the installed layout with links to
 # the checkout's files, so go-to-definition and type checkers follow `tsmrpm_bench` imports.
-$(STAMP): $(BIN)/python pyproject.toml $(PACKAGE_DIRS)
+# tsmrpm/__init__.py holds the version the installed metadata records.
+$(STAMP): $(BIN)/python pyproject.toml tsmrpm/__init__.py $(PACKAGE_DIRS)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[bench,dask,gym,test,docs,dev]' \
 		--config-settings editable_mode=strict

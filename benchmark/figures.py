@@ -606,8 +606,9 @@ def camera_trial(
     from tsmrpm_bench.trial import first_observation
 
     seen = trials[trials["camera"].astype(str) != "nodes"]
-    if "depth_noise" in seen and seen["depth_noise"].astype(bool).any():
-        seen = seen[seen["depth_noise"].astype(bool)]
+    noisy = seen["depth_noise"].astype(str) == "True"  # read as text or as a boolean
+    if noisy.any():
+        seen = seen[noisy]
     shown = showcase(seen)
     if shown is None:
         return []

@@ -236,18 +236,28 @@ def logged_rows(path: Path) -> list[dict[str, str]]:
 
 def trials_frame(path: Path, torn_tail: bool = False) -> pd.DataFrame:
     """`trials.csv` as a typed DataFrame in the current format: booleans as pandas'
-    nullable ``boolean``, integers as ``Int64``, the rest numbers, text kept as text."""
+    nullable ``boolean``, integers as ``Int64``, the rest numbers, text kept as text. A
+    column of another task or observation (a camera's `camera`, `depth_noise`) is read by
+    its cells: booleans where they are all True or False, numbers where they all parse,
+    else text."""
     import pandas as pd  # the report's, not the sweep's
 
     columns, rows = read_rows(path, torn_tail)
     frame = pd.DataFrame(rows, columns=columns)
     for column in columns:
-        if column in TEXT_COLUMNS:
-            frame[column] = frame[column].fillna("").astype(str)
-        elif column in BOOLEAN_COLUMNS:
-            frame[column] = frame[column].map({"True": True, "False": False}).astype("boolean")
+        cells = frame[column].fillna("").astype(str)
+        filled = cells[cells != ""]
+        if column in BOOLEAN_COLUMNS or (
+            column not in TEXT_COLUMNS and len(filled) and filled.isin(["True", "False"]).all()
+        ):
+            frame[column] = cells.map({"True": True, "False": False}).astype("boolean")
+        elif column in TEXT_COLUMNS:
+            frame[column] = cells
         else:
-            frame[column] = pd.to_numeric(frame[column].replace("", None), errors="coerce")
+            numbers = pd.to_numeric(cells.replace("", None), errors="coerce")
+            spelt = cells.str.lower().isin(["", "nan", "inf", "-inf", "+inf"])
+            text = bool((numbers.isna() & ~spelt).any())  # a cell that is no number
+            frame[column] = cells if text else numbers
     for column in ("trial_id", "severed_frame", "grasp_index", "sim_steps"):
         if column in frame:
             frame[column] = frame[column].astype("Int64")

@@ -9,6 +9,7 @@ from tsmrpm_bench.camera import CameraObservation
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import BenchConfig, ConfigError, load_config, parse_config
 from tsmrpm_bench.demonstration import load_or_record
+from tsmrpm_bench.run_folder import trials_frame
 from tsmrpm_bench.trial import TrialRunner
 
 from tests.benchmark.runs import REPO
@@ -124,3 +125,7 @@ def test_the_camera_config_gives_the_same_rows_with_one_or_two_workers(tmp_path,
     exact = [row for row in one if row["depth_noise"] == "False" and row["camera"] != "nodes"]
     assert noisy and exact
     assert {r["trace_distance_m"] for r in noisy}.isdisjoint({r["trace_distance_m"] for r in exact})
+    # The report reads the camera's columns by their cells: text, booleans, numbers.
+    frame = trials_frame(tmp_path / "one")
+    assert set(frame["camera"]) == {"nodes", "overhead", "oblique"}
+    assert frame["depth_noise"].dtype == "boolean" and frame["trace_distance_m"].dtype == float
