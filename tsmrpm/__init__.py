@@ -1,9 +1,12 @@
 """Non-rigid registration for trajectory transfer: TPS, TPS-RPM and TSM-RPM.
 
 Tang, Liu, Chen and Tomizuka, "Robotic Manipulation of Deformable Objects by Tangent Space
-Mapping and Non-Rigid Registration", IROS 2016. numpy and scipy, with numba compiling the
-annealing (see RPMConfig.backend). Non-rigid Coherent Point Drift (Myronenko and Song, TPAMI
-2010) is an alternative registration with the same trajectory transfer (cpd, cpd_transfer).
+Mapping and Non-Rigid Registration", IROS 2016. It needs numpy, scipy and numba, which
+compiles the annealing on a machine's first registration (see RPMConfig.backend).
+Non-rigid Coherent Point Drift (Myronenko and Song, TPAMI 2010) is an alternative
+registration with the same trajectory transfer (cpd, cpd_transfer). Tracing a rope in a
+point cloud (trace_rope, polyline_distance) turns a camera's view into the ordered rope the
+tangent mapping needs.
 """
 
 __version__ = "0.4.0"
