@@ -68,7 +68,7 @@ def test_a_local_cluster_of_2_workers_gives_the_local_pool_s_rows(tmp_path, smok
 
     assert result.returncode == 0, result.stderr
     assert "Dask cluster local (2 worker threads)" in result.stdout
-    assert "4/4 states" in result.stderr and "ETA" in result.stderr
+    assert "4/4 trials" in result.stderr and "ETA" in result.stderr
     assert "Traceback" not in result.stderr
     rows = by_key(read_csv(out / "trials.csv")[1])
     assert list(rows) == [(t, m) for t in ids for m in METHODS]
