@@ -232,12 +232,18 @@ def _registration_quality(args: argparse.Namespace) -> int:
     )
     rows = measure(grid, variants, every=args.every, workers=args.workers, progress=_Progress())
     summary = summarize(rows)
-    args.out.mkdir(parents=True, exist_ok=True)
-    rows.to_csv(args.out / "registrations.csv", index=False)
-    summary.to_csv(args.out / "summary.csv")
-    print(summary.T.to_string(float_format=lambda value: f"{value:.4f}"))
-    print(f"wrote {args.out / 'registrations.csv'} and {args.out / 'summary.csv'}")
+    _save_quality(args.out, rows, summary, summary.T, "registrations.csv", "summary.csv")
     return 0
+
+
+def _save_quality(out: Path, rows, summary, shown, rows_name: str, summary_name: str) -> None:
+    """A quality check's rows and summary as CSV in `out`; `shown` (the summary, or its
+    transpose) printed, then what was written."""
+    out.mkdir(parents=True, exist_ok=True)
+    rows.to_csv(out / rows_name, index=False)
+    summary.to_csv(out / summary_name)
+    print(shown.to_string(float_format=lambda value: f"{value:.4f}"))
+    print(f"wrote {out / rows_name} and {out / summary_name}")
 
 
 def _observed_quality(args: argparse.Namespace) -> int:
@@ -250,11 +256,7 @@ def _observed_quality(args: argparse.Namespace) -> int:
     summary = rows.groupby(["setting", "target"], sort=False).agg(
         trials=("good", "size"), good=("good", "mean"), points=("points", "median")
     )
-    args.out.mkdir(parents=True, exist_ok=True)
-    rows.to_csv(args.out / "registrations.csv", index=False)
-    summary.to_csv(args.out / "summary.csv")
-    print(summary.to_string(float_format=lambda value: f"{value:.4f}"))
-    print(f"wrote {args.out / 'registrations.csv'} and {args.out / 'summary.csv'}")
+    _save_quality(args.out, rows, summary, summary, "registrations.csv", "summary.csv")
     return 0
 
 
@@ -269,11 +271,7 @@ def _cloud_quality(args: argparse.Namespace) -> int:
     )
     rows = measure(families, cases=args.cases)
     summary = summarize(rows)
-    args.out.mkdir(parents=True, exist_ok=True)
-    rows.to_csv(args.out / "clouds.csv", index=False)
-    summary.to_csv(args.out / "clouds-summary.csv")
-    print(summary.to_string(float_format=lambda value: f"{value:.4f}"))
-    print(f"wrote {args.out / 'clouds.csv'} and {args.out / 'clouds-summary.csv'}")
+    _save_quality(args.out, rows, summary, summary, "clouds.csv", "clouds-summary.csv")
     return 0
 
 

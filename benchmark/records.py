@@ -154,7 +154,9 @@ class Observed:
 
 class ObservationModel(Protocol):
     """The protocol of an observation model (:class:`NodeObservation` is the default): a
-    frozen dataclass whose fields are its settings (the config's ``[observation]``)."""
+    frozen dataclass whose fields are its settings (the config's ``[observation]``). A model
+    that sees the scene (the camera) also declares ``needs_scene = True`` and `measured`
+    columns, and takes ``scene=`` in `observe` (:func:`trial.observe` passes it)."""
 
     __dataclass_fields__: ClassVar[dict[str, Any]]
     columns: ClassVar[tuple[Column, ...]]  # its settings' columns, in every row

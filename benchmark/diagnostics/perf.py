@@ -115,13 +115,11 @@ def camera_cost(states: int = 5, placement: str = "overhead") -> dict:
     """CPU milliseconds of the camera observation of a paper state (render and cloud, then
     tracing), against the CPU of that state's whole paper trial (both methods observed,
     planned, executed and scored from the nodes); medians over `states` grid states."""
-    import dataclasses
-
     from tsmrpm_bench import configs
     from tsmrpm_bench.camera import CameraObservation, with_root
     from tsmrpm_bench.config import load_config
     from tsmrpm_bench.demonstration import load_or_record
-    from tsmrpm_bench.trial import observe, run_trial
+    from tsmrpm_bench.trial import run_trial
 
     config = load_config(configs.resolve("paper"))
     model = CameraObservation(camera=placement, depth_noise=True)
@@ -144,8 +142,6 @@ def camera_cost(states: int = 5, placement: str = "overhead") -> dict:
             model.trace(with_root(nodes, cloud), nodes, rope.length_m)
             render.append(rendered - started)
             trace.append(time.process_time() - rendered)
-            # The camera's trial observes through the same path (warming its first call).
-            observe(dataclasses.replace(trial, observation=model), nodes, 0, scene=scene)
     render_ms, trace_ms = 1e3 * np.median(render[1:]), 1e3 * np.median(trace[1:])
     paper_ms = 1e3 * np.median(paper[1:])
     return {
