@@ -6,13 +6,14 @@ compiles the annealing on a machine's first registration (see RPMConfig.backend)
 Non-rigid Coherent Point Drift (Myronenko and Song, TPAMI 2010) is an alternative
 registration with the same trajectory transfer (cpd, cpd_transfer). Tracing a rope in a
 point cloud (trace_rope, polyline_distance) turns a camera's view into the ordered rope the
-tangent mapping needs.
+tangent mapping needs; knot_type names the knot a rope ties (trefoil, figure-eight, ...).
 """
 
 __version__ = "0.4.0"
 
 from tsmrpm.cpd import CPDConfig, CPDRegistration, CPDTransform, cpd
 from tsmrpm.cpd_transfer import CPDTransfer, cpd_transfer
+from tsmrpm.knot import knot_type
 from tsmrpm.many import tps_rpm_many
 from tsmrpm.rotations import orthogonalize
 from tsmrpm.rpm import Registration, RPMConfig, tps_rpm
@@ -37,6 +38,7 @@ __all__ = [
     "cpd",
     "cpd_transfer",
     "fit_tps",
+    "knot_type",
     "orthogonalize",
     "polyline_distance",
     "resample_curve",

@@ -9,6 +9,7 @@ from tsmrpm import (
     TPS,
     RPMConfig,
     fit_tps,
+    knot_type,
     orthogonalize,
     polyline_distance,
     resample_curve,
@@ -105,6 +106,7 @@ BENT = l_rope(first_side=0.15, corner_deg=120.0, heading_deg=20.0)
 DEMO = straightening_demo()
 FRAMES_2D = np.stack([np.eye(2)] * len(ROPE))
 SPLINE = fit_tps(ROPE, BENT, regularization=1e-3)
+ROPE_3D = np.column_stack([ROPE, ROPE[:, 0] * ROPE[:, 1]])
 HUGE = 1e151  # beyond MAX_MAGNITUDE = 1e150
 NORMALIZED = RPMConfig(normalize=True)
 UNIT_WARNING = pytest.mark.filterwarnings("ignore:The clouds span")
@@ -147,6 +149,7 @@ VALID = {
     cpd_transfer: {"train_points": ROPE, "test_points": BENT, "positions": ROPE},
     trace_rope: {"cloud": BENT, "root": BENT[0], "length": 0.4},
     polyline_distance: {"a": ROPE, "b": BENT},
+    knot_type: {"points": ROPE_3D},
 }
 
 REAL = "to be a real numeric array, got"
@@ -170,6 +173,12 @@ REJECTED = [
     row(trace_rope, {"root": BENT[0] + 5.0}, ValueError, "`root` within `max_gap`"),
     row(polyline_distance, {"a": ROPE[:1]}, ValueError, "`a` to have at least 2 points, got 1"),
     row(polyline_distance, {"b": np.zeros((3, 3))}, ValueError, r"`b` to have shape \(N, 2\)"),
+    row(knot_type, {"points": ROPE}, ValueError, r"`points` to have shape \(N, 3\), got \(21, 2\)"),
+    row(
+        knot_type, {"points": ROPE_3D[:3]}, ValueError, "`points` to have at least 4 points, got 3"
+    ),
+    row(knot_type, {"points": ROPE_3D + np.nan}, ValueError, "`points` to contain only finite"),
+    row(knot_type, {"closed": "yes"}, ValueError, "`closed` to be True or False, got 'yes'"),
     # cpd and cpd_transfer: the same rules as TPS-RPM's.
     row(cpd, {"source": ROPE + 0j}, ValueError, f"`source` {REAL} complex128"),
     row(cpd, {"target": BENT * HUGE}, ValueError, f"`target` {MAGNITUDE}"),
