@@ -257,10 +257,11 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
     """Validate TOML data (as from tomllib) into a BenchConfig; plug-in files are relative to
     `base` (the config file's folder; default the working directory)."""
     _check_keys(data, source)
-    simulation = _simulation(data.get("simulation", {}), source)
-    grid = _grid(data.get("grid", {}), source, simulation.rope.length_m)
     plugins = _plugins(data.get("run", {}), source, base or Path.cwd())
     run = _run(data.get("run", {}), source)
+    task = TASKS.get(run.get("task", BenchConfig.task))
+    simulation = _simulation(data.get("simulation", {}), source, task_simulation(task))
+    grid = _grid(data.get("grid", {}), source, simulation.rope.length_m)
     sweep: list = []
     model, table = _observation_model(data.get("observation", {}), source)
     observation = _swept("observation", table, source, sweep, model)
@@ -560,13 +561,24 @@ def _observation(observation: dict, source: str) -> dict[str, Any]:
     return settings
 
 
-def _simulation(table: dict, source: str) -> SimConfig:
+def task_simulation(task) -> SimConfig:
+    """The task's own rope and layout (its `simulation`), the paper's where it has none."""
+    return getattr(task, "simulation", SimConfig())
+
+
+def _simulation(table: dict, source: str, defaults: SimConfig) -> SimConfig:
+    """``[simulation]`` over the task's `defaults`."""
     simulation = dict(table)
     rope = simulation.pop("rope", {})
     if not isinstance(rope, dict):
         raise ConfigError(f"{source}: [simulation.rope] must be a table")
-    rope = _dataclass(RopeConfig, rope, source, "simulation.rope")
-    return _dataclass(SimConfig, simulation, source, "simulation", rope=rope)
+    rope = _dataclass(RopeConfig, rope, source, "simulation.rope", **_fields(defaults.rope))
+    others = {k: v for k, v in _fields(defaults).items() if k != "rope"}
+    return _dataclass(SimConfig, simulation, source, "simulation", rope=rope, **others)
+
+
+def _fields(record) -> dict[str, Any]:
+    return {f.name: getattr(record, f.name) for f in dataclasses.fields(record)}
 
 
 def _grid(table: dict, source: str, rope_length_m: float) -> StateGrid:

@@ -48,7 +48,8 @@ from tsmrpm import CPDConfig, CPDRegistration, cpd, cpd_transfer, tsm_transfer
 
 @dataclass(frozen=True)
 class CPDRequest:
-    """Non-rigid CPD of a demonstration step's first frame (planar) onto the observed points.
+    """Non-rigid CPD of a demonstration step's first frame onto the observed points, in the
+    observation's dimensions.
 
     Equal requests are one registration, as :class:`~tsmrpm_bench.methods.RegistrationRequest`.
     """
@@ -56,7 +57,7 @@ class CPDRequest:
     config: CPDConfig = CPDConfig()
 
     def register(self, step: DemoStep, observation: Observation) -> CPDRegistration:
-        return cpd(step.nodes[0, :, :2], observation.points, self.config)
+        return cpd(step.nodes[0, :, : observation.dim], observation.points, self.config)
 
 
 @dataclass(frozen=True)
@@ -80,7 +81,7 @@ class Cpd:
     ) -> Plan:
         demo_step = demonstration.steps[step]
         transfer = cpd_transfer(
-            demo_step.nodes[0, :, :2],
+            demo_step.nodes[0, :, : observation.dim],
             observation.points,
             demo_step.tcp_positions[0],
             demo_step.tcp_rotations[0],
@@ -116,7 +117,7 @@ class TsmCpd:
     ) -> Plan:
         demo_step = demonstration.steps[step]
         transfer = tsm_transfer(
-            demo_step.nodes[:, :, :2],
+            demo_step.nodes[:, :, : observation.dim],
             traced(observation),
             demo_step.grasp_index,
             config=self.config,

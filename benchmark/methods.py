@@ -24,7 +24,7 @@ from typing import Any, Protocol, TypeVar, runtime_checkable
 import numpy as np
 from tsmrpm_bench.plugins import Registry
 from tsmrpm_bench.records import Demonstration, DemoStep, Observation, Plan, PlannedGrasp
-from tsmrpm_bench.sim.records import Motion
+from tsmrpm_bench.sim.records import Motion, root_frame
 
 from tsmrpm import Registration, RPMConfig, TSMTransfer, tps_rpm, tsm_transfer
 from tsmrpm.transfer import warp_poses
@@ -32,7 +32,8 @@ from tsmrpm.transfer import warp_poses
 
 @dataclass(frozen=True)
 class RegistrationRequest:
-    """TPS-RPM of a demonstration step's first frame (planar) onto the observed points.
+    """TPS-RPM of a demonstration step's first frame onto the observed points, in the
+    observation's dimensions (the table's plane, or space).
 
     Equal requests are one registration: methods declaring the same request share it.
     """
@@ -42,7 +43,7 @@ class RegistrationRequest:
 
     def register(self, step: DemoStep, observation: Observation) -> Registration:
         return tps_rpm(
-            step.nodes[0, :, :2],
+            step.nodes[0, :, : observation.dim],
             observation.points,
             self.config,
             fixed_pairs=list(self.fixed_pairs) or None,
@@ -224,14 +225,18 @@ def warped_plan(
 ) -> Plan:
     """The plan of a warped gripper trajectory (Eq. 8-9, by any registration): its waypoints
     and yaws; the grasp is the observed point nearest the first warped waypoint."""
-    grasp = int(np.argmin(np.linalg.norm(observation.points - positions[0, :2], axis=1)))
+    first = positions[0, : observation.dim]
+    grasp = int(np.argmin(np.linalg.norm(observation.points - first, axis=1)))
     return step_plan(step, observation, grasp, positions, _yaws(rotations))
 
 
 def tangent_plan(step: DemoStep, observation: Observation, transfer: TSMTransfer, on: str) -> Plan:
-    """The plan of a tangent space mapping (Eq. 11-13, by any registration): its planar path
-    at the demonstration's heights, its grasp of Eq. (11) on the points or the rope."""
-    waypoints = np.hstack([transfer.positions, step.tcp_positions[0][:, 2:]])
+    """The plan of a tangent space mapping (Eq. 11-13, by any registration): its path (a
+    planar one at the demonstration's heights), its grasp of Eq. (11) on the points or the
+    rope."""
+    waypoints = transfer.positions
+    if waypoints.shape[1] == 2:
+        waypoints = np.hstack([waypoints, step.tcp_positions[0][:, 2:]])
     return step_plan(
         step, observation, transfer.grasp_index, waypoints, _yaws(transfer.rotations), on
     )
@@ -245,6 +250,7 @@ class TpsRpm:
     name: str = "tps-rpm"
     label: str = "TPS-RPM"
     anchored: bool = False  # the roots are known to correspond: fixed_pairs=[(0, 0)]
+    observes_once: bool = False  # plan every step from the first observation
     rpm: RPMConfig = RPMConfig()
 
     def registration(self) -> RegistrationRequest:
@@ -280,6 +286,7 @@ class TsmRpm:
     name: str = "tsm-rpm"
     label: str = "TSM-RPM"
     anchored: bool = False
+    observes_once: bool = False  # plan every step from the first observation
     variant: str = "cartesian"  # "cartesian" (Eq. 13, shares TPS-RPM's registration) or "tangent"
     known_length: bool = True
     rpm: RPMConfig = RPMConfig()
@@ -307,7 +314,7 @@ class TsmRpm:
         # The tangent graphs share the arc-length axis: one rotation start (Eq. 10).
         tangent = self.variant != "cartesian"
         transfer = tsm_transfer(
-            demo_step.nodes[:, :, :2],
+            demo_step.nodes[:, :, : observation.dim],
             traced(observation),
             demo_step.grasp_index,
             config=replace(self.rpm, rotation_starts=1) if tangent else self.rpm,
@@ -320,12 +327,43 @@ class TsmRpm:
         return tangent_plan(demo_step, observation, transfer, "rope" if on_rope else "points")
 
 
+@dataclass(frozen=True)
+class Scripted:
+    """The teacher's script without transfer: each step's recorded waypoints carried rigidly
+    into the test rope's root frame, grasping the node the teacher grasped. What the
+    demonstration does on a test rope that no registration adapts it to: the ceiling's
+    baseline."""
+
+    name: str = "scripted"
+    label: str = "Teacher's script"
+
+    def registration(self) -> None:
+        return None
+
+    def plan(
+        self,
+        demonstration: Demonstration,
+        step: int,
+        observation: Observation,
+        registration: None,
+    ) -> Plan:
+        demo_step = demonstration.steps[step]
+        origin, rotation = root_frame(observation.root_pose)
+        waypoints = np.array(demo_step.step.motions[0].waypoints, dtype=float)
+        waypoints[:, :2] = waypoints[:, :2] @ rotation.T + origin
+        yaws = np.asarray(demo_step.step.motions[0].yaws) + observation.root_pose[2]
+        return step_plan(demo_step, observation, demo_step.grasp_index, waypoints, yaws, "rope")
+
+
 for _method in (
+    Scripted(),
     TpsRpm(),
     TsmRpm(),
     TsmRpm("tsm-rpm-paper", "TSM-RPM (observed length)", known_length=False),
     TpsRpm("tps-rpm-anchored", "TPS-RPM (root anchored)", anchored=True),
     TsmRpm("tsm-rpm-anchored", "TSM-RPM (root anchored)", anchored=True),
     TsmRpm("tsm-rpm-tangent", "TSM-RPM (Eq. 10)", variant="tangent"),
+    TsmRpm("tsm-rpm-once", "TSM-RPM (first observation)", observes_once=True),
+    TpsRpm("tps-rpm-once", "TPS-RPM (first observation)", observes_once=True),
 ):
     register_method(_method)

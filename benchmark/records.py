@@ -129,6 +129,12 @@ class Observation:
     rope: np.ndarray | None = None
     ordered: bool = True
 
+    @property
+    def dim(self) -> int:
+        """D: 2 for a rope seen on the table's plane, 3 for one seen in space. Methods
+        register and plan in these dimensions."""
+        return int(self.points.shape[1])
+
 
 @dataclass(frozen=True)
 class Observed:

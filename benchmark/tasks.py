@@ -6,6 +6,8 @@ A task owns
   sampled from the run's seed (:class:`SampledStates`), and the columns that name a state;
 - its observation model (`observation_model`, set by the config's ``[observation]``): the
   rope's nodes with noise and drops (:class:`records.NodeObservation`) by default;
+- optionally its own rope and layout (`simulation`, a :class:`sim.config.SimConfig`): the
+  defaults of a config's ``[simulation]`` for it (the paper's otherwise);
 - its demonstration, as the steps its scripted teacher makes on the training rope
   (`teacher`): grasps and releases by either arm, waypoints for one or both arms;
 - what stands in the scene beside the rope (`fixtures`), as data;
@@ -144,6 +146,7 @@ class RopeTask:
     and gives its `teacher`, `scores` and `score`."""
 
     observation_model: ClassVar[type[ObservationModel]] = NodeObservation
+    simulation: ClassVar[SimConfig] = SimConfig()  # the paper's rope and layout
     state_columns: ClassVar[tuple[Column, ...]] = ROPE_STATE_COLUMNS
     scores: ClassVar[tuple[Column, ...]] = ()
 

@@ -10,7 +10,11 @@ from dataclasses import dataclass, field
 from tsmrpm._validation import check_config_fields, check_field_ranges
 
 OVERSTRETCH_ROUNDING_M = 1e-9
-MAX_SEGMENTS = 200  # a rope of more links costs a PyBullet step beyond the benchmark's budget
+# PyBullet (3.2.7) keeps a multibody's state in buffers of 128 position values: 7 for the base
+# and 4 for each spherical joint, so 31 segments fill 127. Measured beyond that: from 32
+# segments the base's velocity reads 1 m/s at rest, and from 34 placing the rope turns its
+# state into NaN.
+MAX_SEGMENTS = 31
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,9 @@ class RopeConfig:
         The rope moves quasi-statically on the table, where rotational inertia barely matters.
     shape : str
         "cylinder" (the paper's) or "capsule".
+    self_collision : bool
+        Whether segments that are not neighbours collide with each other (off for the paper's
+        rope, which lies flat and never meets itself; a knot needs it).
     """
 
     segments: int = 20
@@ -63,6 +70,7 @@ class RopeConfig:
     angular_damping: float = 0.04
     inertia_scale: float = 100.0
     shape: str = "cylinder"
+    self_collision: bool = False
 
     def __post_init__(self):
         check_config_fields(
@@ -81,6 +89,10 @@ class RopeConfig:
         )
         # The rope lies on the table's 1 m x 1 m workspace (assets/table).
         check_field_ranges(self, {"segment_length_m": (1e-3, 1.0 / self.segments)})
+        if not isinstance(self.self_collision, bool):
+            raise ValueError(
+                f"RopeConfig.self_collision must be true or false, got {self.self_collision!r}."
+            )
         if self.shape not in ("cylinder", "capsule"):
             raise ValueError(
                 f"RopeConfig.shape must be 'cylinder' or 'capsule', got {self.shape!r}."

@@ -64,6 +64,8 @@ class Rope:
             linkParentIndices=list(range(links)),
             linkJointTypes=[p.JOINT_SPHERICAL] * links,
             linkJointAxis=[[0, 0, 1]] * links,
+            # Neighbours never collide (their shared end is the joint); others do with it.
+            flags=p.URDF_USE_SELF_COLLISION if config.self_collision else 0,
             physicsClientId=client,
         )
         color_body(client, body, range(-1, links), ROPE_RGBA)
