@@ -18,6 +18,7 @@ import pandas as pd  # noqa: E402
 from tsmrpm_bench.config import BenchConfig  # noqa: E402
 from tsmrpm_bench.demonstration import Demonstration  # noqa: E402
 from tsmrpm_bench.grid import ROPE_STATE_COLUMNS  # noqa: E402
+from tsmrpm_bench.loop import crossings_from_above  # noqa: E402
 from tsmrpm_bench.methods import method_label  # noqa: E402
 from tsmrpm_bench.sim.records import Cylinder  # noqa: E402
 from tsmrpm_bench.sim.render import root_view_target, snapshot  # noqa: E402
@@ -660,3 +661,89 @@ def camera_trial(
         "dotted circle: the rope's length around its held root)."
     )
     return [(path, caption)]
+
+
+def task_trial(trials: pd.DataFrame, score: str) -> Showcase | None:
+    """A trial every method ran ok in which the methods disagree on the task's rate `score`
+    (the smallest such id), else the smallest id every method ran ok; None if none did."""
+    ok = trials.groupby("trial_id")["status"].agg(lambda s: bool((s == "ok").all()))
+    candidates = sorted(ok[ok].index)
+    if not candidates:
+        return None
+    chosen = trials[trials["trial_id"].isin(candidates)]
+    split = chosen.groupby("trial_id")[score].agg(lambda s: s.fillna(False).astype(bool).nunique())
+    disagreeing = [int(t) for t in split[split > 1].index]
+    if disagreeing:
+        return Showcase(disagreeing[0], f"the first trial in which the methods differ in {score}")
+    alike = f"the first trial every method ran ok, all alike in {score}"
+    return Showcase(int(candidates[0]), alike)
+
+
+def steps_figure(
+    trial_id: int,
+    methods: list[str],
+    config: BenchConfig,
+    demo: Demonstration,
+    path: Path,
+    why: str = "",
+) -> tuple[Path, str]:
+    """The rope in 3D after each step, in its root's frame: the demonstration on the training
+    rope (top row), then the trial replayed with each method (a row each), the crossings seen
+    from above marked, the free gripper's path of the step drawn."""
+    from tsmrpm_bench.tasks import to_root_frame
+
+    trial = config.trial(trial_id)
+    with Scene(config.simulation) as scene:
+        replays = {method: replay(trial, method, demo, scene) for method in methods}
+    steps = len(demo.steps)
+    rows = [("demonstration", [(s.final_nodes, s.tcp_positions[0]) for s in demo.steps])]
+    for method, outcome in replays.items():
+        records = outcome.execution.step_records if outcome.execution is not None else ()
+        framed = [
+            (
+                to_root_frame(record.final_nodes, trial.state.root_pose),
+                to_root_frame(record.tcp_positions[0], trial.state.root_pose)
+                if record.tcp_positions.size
+                else np.empty((0, 3)),
+            )
+            for record in records
+        ]
+        rows.append((method_label(method), framed))
+    fig = plt.figure(figsize=(3.6 * steps, 2.9 * len(rows)))
+    every = np.concatenate([points for _, row in rows for pair in row for points in pair])
+    low, high = every.min(axis=0), every.max(axis=0)
+    for r, (label, row) in enumerate(rows):
+        for s in range(steps):
+            ax = fig.add_subplot(len(rows), steps, r * steps + s + 1, projection="3d")
+            if s < len(row):
+                nodes, path_of_tcp = row[s]
+                ax.plot(*nodes.T, "-o", color="C3", ms=2, lw=1.5)
+                ax.plot(*nodes[0], "ks", ms=4)
+                if len(path_of_tcp):
+                    ax.plot(*path_of_tcp.T, ":", color="C0", lw=1)
+                for near, _, _ in crossings_from_above(nodes):
+                    point = _at(nodes, near)
+                    ax.plot([point[0]] * 2, [point[1]] * 2, [0, point[2]], color="k", lw=0.8)
+            else:
+                ax.text2D(0.3, 0.5, "not performed", transform=ax.transAxes, fontsize=8)
+            ax.set_xlim(low[0], high[0])
+            ax.set_ylim(low[1], high[1])
+            ax.set_zlim(0, high[2])
+            ax.set_box_aspect((high[0] - low[0], high[1] - low[1], high[2]))
+            ax.view_init(elev=35, azim=-60)
+            ax.tick_params(labelsize=6)
+            ax.set_title(f"{label}: after step {s + 1}", fontsize=8)
+    fig.suptitle(f"Trial {trial_id}, {why}" if why else f"Trial {trial_id}", fontsize=9)
+    fig.tight_layout()
+    caption = (
+        f"Trial {trial_id} ({why}): the rope after each step in its root's frame, the "
+        "demonstration on the training rope first; dotted, the free gripper's path; black "
+        "lines drop from each crossing seen from above."
+    )
+    return _save(fig, path), caption
+
+
+def _at(nodes: np.ndarray, s: float) -> np.ndarray:
+    """The point at `s` segments along the polyline `nodes`."""
+    k = min(int(s), len(nodes) - 2)
+    return nodes[k] + (s - k) * (nodes[k + 1] - nodes[k])

@@ -894,10 +894,20 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
     figures.mkdir()
     drawn, notes = [], []
     if task.scores != PAPER_SCORES:
-        notes.append(
-            f"The figures are drawn for the paper's scores; the task {task.name} declares its "
-            "own, which its table summarises."
-        )
+        rates = [column.name for column in task.scores if column.summary == "rate"]
+        shown = plots.task_trial(trials, rates[0]) if rates else None
+        if config is None or demo is None or shown is None:
+            notes.append(
+                f"The figures are drawn for the paper's scores; the task {task.name} declares "
+                "its own, which its table summarises."
+            )
+        else:
+            methods = list(dict.fromkeys(trials["method"]))
+            drawn.append(
+                plots.steps_figure(
+                    shown.trial_id, methods, config, demo, figures / "steps.png", shown.why
+                )
+            )
     else:
         drawn = plots.row_figures(trials, rope_length_m, figures, conditions.shared_registration)
         showcase = plots.showcase(trials)

@@ -3,8 +3,9 @@
 The oracle reads a PD code that this file builds on its own, by brute force along a random
 projection, and identifies the knot with spherogram's knot Floer homology (whose graded Euler
 characteristic is the Alexander polynomial, and which detects the unknot and the genus-one
-fibred knots, the trefoils and the figure-eight) and snappy's census of hyperbolic knot
-complements; it shares neither code nor projection with `knot_type`.
+fibred knots, the trefoils and the figure-eight); it shares neither code nor projection with
+`knot_type`. (SnapPy's census would confirm the figure-eight too, but its module is named
+`snappy`, as the compression library Dask's `distributed` imports, and breaks Dask.)
 
 `python tests/tsmrpm/test_knot.py` measures the cost of a call on ropes of 40 and 80 nodes.
 """
@@ -353,10 +354,10 @@ def pd_code(polygon, rotation):
 
 
 def oracle(polygon, rotation):
-    """The knot and its Alexander polynomial (normalised as the library's), from spherogram
-    and snappy."""
-    spherogram = pytest.importorskip("spherogram", reason="the knot oracle needs spherogram")
-    pytest.importorskip("snappy", reason="the knot oracle needs snappy")
+    """The knot and its Alexander polynomial (normalised as the library's), from
+    spherogram."""
+    import spherogram  # the test extra's knot oracle
+
     code = pd_code(polygon, rotation)
     link = spherogram.Link(code) if code else None
     if link is not None:
@@ -377,8 +378,6 @@ def oracle(polygon, rotation):
         name = "unknot"  # knot Floer homology detects the unknot (Ozsvath and Szabo, 2004)
     elif floer["seifert_genus"] == 1 and floer["fibered"]:  # a trefoil or the figure-eight
         name = "trefoil" if floer["tau"] != 0 else "figure-eight"
-        if name == "figure-eight":
-            assert any(str(m).startswith("4_1(") for m in link.exterior().identify())
     else:
         name = "other"
     return name, tuple(terms)
@@ -398,7 +397,6 @@ def random_polygon(rng):
 
 
 def test_random_polygons_agree_with_an_independent_oracle():
-    pytest.importorskip("spherogram", reason="the knot oracle needs spherogram")
     names, disagreements = collections.Counter(), []
     for seed in range(200):
         rng = np.random.default_rng([2024, seed])
@@ -425,7 +423,6 @@ def random_rope(rng):
 def test_random_open_ropes_agree_with_the_oracle_on_their_closure():
     # The closure is the library's (it defines the knot of an open rope); the crossings, the
     # polynomial and the name are not.
-    pytest.importorskip("spherogram", reason="the knot oracle needs spherogram")
     names = collections.Counter()
     for seed in range(50):
         rng = np.random.default_rng([7, seed])
