@@ -1,8 +1,9 @@
 """Gymnasium environments of the rope tasks: the benchmark's scene, observation and scores, one
 waypoint of the free gripper per action.
 
-Importing this module registers ``tsmrpm/Straighten-v0`` (the paper config's task and states)
-and ``tsmrpm/Wind-v0`` (the wind config's); ``gymnasium.make(id, config=...)`` takes any
+Importing this module registers ``tsmrpm/Straighten-v0`` (the paper config's task and states),
+``tsmrpm/Wind-v0`` (the wind config's) and ``tsmrpm/Loop-v0`` (the loop config's, observed in
+3D); ``gymnasium.make(id, config=...)`` takes any
 other config (a shipped config's name, a path, or a :class:`config.BenchConfig`).
 
 An episode is one trial of the config, run through the sweep's own code paths: the trial
@@ -70,7 +71,11 @@ from tsmrpm_bench.trial import (
 )
 
 ACTION_FIELDS = ("x_m", "y_m", "z_m", "yaw_rad", "grasp", "release", "end_step")
-ENVIRONMENTS = {"tsmrpm/Straighten-v0": "paper", "tsmrpm/Wind-v0": "wind"}
+ENVIRONMENTS = {
+    "tsmrpm/Straighten-v0": "paper",
+    "tsmrpm/Wind-v0": "wind",
+    "tsmrpm/Loop-v0": "loop",
+}
 MAX_YAW_RAD = 2 * np.pi  # the methods' yaws are unwrapped: a turn either way from 0
 POLICY = "policy"  # the `method` column of a policy's rows
 MAX_CLOUD_POINTS = 1024  # a camera's cloud in the observation (320 x 240 sees about 200)

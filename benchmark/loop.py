@@ -17,6 +17,7 @@ This is the nearest task to an overhand knot that this physics and these arms ti
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
@@ -25,7 +26,15 @@ from tsmrpm_bench.grid import StateGrid
 from tsmrpm_bench.records import Column, Scores, Status, TrialResult, error_message
 from tsmrpm_bench.sim.config import RopeConfig, SimConfig
 from tsmrpm_bench.sim.records import Cylinder, Grasp, Motion, Step
-from tsmrpm_bench.tasks import SHAPE_UNIT, RopeTask, SampledStates, register_task, to_root_frame
+from tsmrpm_bench.tasks import (
+    FAILED_PENALTY,
+    REWARD_PENALTY,
+    SHAPE_UNIT,
+    RopeTask,
+    SampledStates,
+    register_task,
+    to_root_frame,
+)
 
 from tsmrpm import knot_type, shape_distortion
 
@@ -258,6 +267,15 @@ class Loop(RopeTask):
                 motions=(Motion("free", pull, zeros),),
             ),
         )
+
+    def reward(self, values: Mapping[str, Any]) -> float:
+        """The Gymnasium environments' reward at a trial's end: REWARD_PENALTY for a loop,
+        minus REWARD_PENALTY for an overstretching plan and again for a severed rope;
+        minus FAILED_PENALTY where the final rope was not checked (the trial failed)."""
+        if values.get("looped") is None:
+            return -FAILED_PENALTY
+        penalties = bool(values.get("overstretched")) + bool(values.get("severed"))
+        return REWARD_PENALTY * (bool(values["looped"]) - penalties)
 
     def score(self, result: TrialResult) -> Scores:
         trial = result.trial

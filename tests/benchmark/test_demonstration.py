@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from tsmrpm_bench.config import task_simulation
 from tsmrpm_bench.demonstration import load_or_record
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.tasks import STRAIGHTEN_REACH, TASKS
@@ -12,7 +13,10 @@ CONFIG = SimConfig()
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
     folder = tmp_path_factory.mktemp("demos")
-    return folder, {task: load_or_record(folder, task, 10, CONFIG) for task in TASKS.names()}
+    return folder, {
+        task: load_or_record(folder, task, 10, task_simulation(TASKS.get(task)))
+        for task in TASKS.names()
+    }
 
 
 def test_straightening_ends_straight_along_the_heading_without_overstretching(demos):

@@ -146,3 +146,25 @@ def test_a_rope_out_of_reach_ends_the_trial_in_its_first_step(config, demonstrat
     assert row["status"] == "unreachable"
     assert row["steps_completed"] == 0 and not row["looped"]
     assert len(outcome.execution.step_records) == 1  # the second step was not attempted
+
+
+def test_the_loop_environment_gives_the_sweeps_row_for_a_method_as_policy(config, demonstration):
+    import gymnasium
+    from tsmrpm_bench.envs import MethodPolicy
+
+    env = gymnasium.make("tsmrpm/Loop-v0").unwrapped
+    try:
+        episode = MethodPolicy(env, "tsm-rpm-anchored").episode({"state": 3})
+    finally:
+        env.close()
+    assert env.observation_space.shape == (31, 3)
+    with Scene(config.simulation) as scene:
+        (outcome,) = run_trial(config.trial(3), demonstration, scene, ("tsm-rpm-anchored",))
+    timing = {"registration_s", "wall_s"}
+    assert {k: v for k, v in episode.row.items() if k not in timing} == {
+        k: v for k, v in outcome.row.items() if k not in timing
+    }
+    assert outcome.row["looped"] and not outcome.row["overstretched"]
+    assert LOOP.reward(outcome.row) == 10.0
+    assert LOOP.reward({**outcome.row, "severed": True}) == 0.0
+    assert LOOP.reward({"looped": None}) == -50.0
