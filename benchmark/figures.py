@@ -734,7 +734,7 @@ def steps_figure(
             ax.tick_params(labelsize=6)
             ax.set_title(f"{label}: after step {s + 1}", fontsize=8)
     fig.suptitle(f"Trial {trial_id}, {why}" if why else f"Trial {trial_id}", fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.25 / len(rows)))
     caption = (
         f"Trial {trial_id} ({why}): the rope after each step in its root's frame, the "
         "demonstration on the training rope first; dotted, the free gripper's path; black "
