@@ -53,6 +53,7 @@ nav:
       - Table I with CPD: studies/cpd.md
       - Winding at scale: studies/winding.md
       - Through a depth camera: studies/camera.md
+      - Knots and a loop in 3D: studies/knots.md
   - Costs: costs.md
   - Running on Dask: dask.md
   - Gymnasium environments: gym.md
