@@ -561,7 +561,7 @@ def _observation(observation: dict, source: str) -> dict[str, Any]:
     return settings
 
 
-def task_simulation(task) -> SimConfig:
+def task_simulation(task: object) -> SimConfig:
     """The task's own rope and layout (its `simulation`), the paper's where it has none."""
     return getattr(task, "simulation", SimConfig())
 
@@ -577,7 +577,7 @@ def _simulation(table: dict, source: str, defaults: SimConfig) -> SimConfig:
     return _dataclass(SimConfig, simulation, source, "simulation", rope=rope, **others)
 
 
-def _fields(record) -> dict[str, Any]:
+def _fields(record: Any) -> dict[str, Any]:
     return {f.name: getattr(record, f.name) for f in dataclasses.fields(record)}
 
 

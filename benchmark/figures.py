@@ -18,13 +18,12 @@ import pandas as pd  # noqa: E402
 from tsmrpm_bench.config import BenchConfig  # noqa: E402
 from tsmrpm_bench.demonstration import Demonstration  # noqa: E402
 from tsmrpm_bench.grid import ROPE_STATE_COLUMNS  # noqa: E402
-from tsmrpm_bench.loop import crossings_from_above  # noqa: E402
 from tsmrpm_bench.methods import method_label  # noqa: E402
 from tsmrpm_bench.sim.records import Cylinder  # noqa: E402
 from tsmrpm_bench.sim.render import root_view_target, snapshot  # noqa: E402
 from tsmrpm_bench.sim.scene import Scene  # noqa: E402
 from tsmrpm_bench.statistics import wilson_interval  # noqa: E402
-from tsmrpm_bench.tasks import TASKS  # noqa: E402
+from tsmrpm_bench.tasks import TASKS, crossings_from_above  # noqa: E402
 from tsmrpm_bench.trial import replay  # noqa: E402
 
 STATE_LABELS = {

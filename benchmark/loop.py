@@ -32,6 +32,8 @@ from tsmrpm_bench.tasks import (
     SHAPE_UNIT,
     RopeTask,
     SampledStates,
+    crossings_from_above,
+    gripper_distance_3d,
     register_task,
     to_root_frame,
 )
@@ -68,7 +70,9 @@ BEND_WIDTH_M = 0.03
 class BentRope:
     """A rope on the table: root at P0 heading theta0, turning smoothly by `bend_deg` (to the
     left for positive angles) around the arc length `bend_at_m`, and by `second_bend_deg`
-    around `second_bend_at_m`."""
+    around `second_bend_at_m`. Each bend is a logistic of the arc length, which has begun
+    before the root: over the study's ropes the first segment heads up to 1.9 deg off theta0,
+    and the rope turns up to 1.8 deg short of the bends' sum."""
 
     p0_x_m: float
     p0_y_m: float
@@ -83,8 +87,8 @@ class BentRope:
         return (self.p0_x_m, self.p0_y_m, float(np.radians(self.theta0_deg)))
 
     def nodes(self, length_m: float, segments: int) -> np.ndarray:
-        """The segment end points (segments + 1, 3), on the table (at the rope's radius above
-        it, set by the scene), every segment exactly length_m / segments."""
+        """The segment end points (segments + 1, 3), every segment exactly length_m /
+        segments, at the loop rope's radius above the table (where it rests)."""
         step = length_m / segments
         middles = (np.arange(segments) + 0.5) * step
         heading = np.full(segments, self.theta0_deg)
@@ -124,38 +128,6 @@ def sample_bent_rope(rng: np.random.Generator) -> BentRope:
     bends = rng.uniform(-BEND_SPREAD_DEG, BEND_SPREAD_DEG, 2)
     values = (x, y, theta0, at[0], bends[0], at[1], bends[1])
     return BentRope(*(round(float(v), 4) for v in values))
-
-
-def crossings_from_above(nodes: np.ndarray) -> list[tuple[float, float, bool]]:
-    """The rope's crossings seen from above: (s_near, s_far, far_over) for every pair of
-    segments that are not neighbours and cross in the table's plane, s the crossing's
-    position in segments from the root (s_near < s_far), far_over whether the part nearer
-    the free end lies on top there; ordered by s_near."""
-    planar, heights = nodes[:, :2], nodes[:, 2]
-    found = []
-    for i in range(len(nodes) - 1):
-        a, r = planar[i], planar[i + 1] - planar[i]
-        for j in range(i + 2, len(nodes) - 1):
-            c, s = planar[j], planar[j + 1] - planar[j]
-            denominator = r[0] * s[1] - r[1] * s[0]
-            if abs(denominator) < 1e-15:
-                continue
-            gap = c - a
-            t = (gap[0] * s[1] - gap[1] * s[0]) / denominator
-            u = (gap[0] * r[1] - gap[1] * r[0]) / denominator
-            if 0.0 <= t < 1.0 and 0.0 <= u < 1.0:
-                near = heights[i] + t * (heights[i + 1] - heights[i])
-                far = heights[j] + u * (heights[j + 1] - heights[j])
-                found.append((i + t, j + u, bool(far > near)))
-    return found
-
-
-def gripper_distance_3d(root: np.ndarray, grasp: np.ndarray, waypoints: np.ndarray) -> float:
-    """The largest straight-line distance between the root gripper at `root` (3,) and the free
-    gripper along a plan that starts at `grasp` (3,) and goes through `waypoints` (T, 3) in
-    straight lines (convex along each, so the largest is at a waypoint or the grasp)."""
-    path = np.vstack([grasp, waypoints])
-    return float(np.linalg.norm(path - root, axis=1).max())
 
 
 LOOP_SCORES = (
@@ -208,7 +180,9 @@ LOOP_SCORES = (
         "max_executed_distance_m", "float", "largest gripper distance the simulation reached (m)"
     ),
     Column("severed", "bool", "True when the simulated rope severed", summary="rate"),
-    Column("severed_step", "int", "the step in which it severed; empty if it did not"),
+    Column(
+        "severed_step", "int", "the step in which it severed (0 the first); empty if it did not"
+    ),
     Column("grasp_nodes", "str", "the rope node the free arm grasped in each step planned"),
 )
 
@@ -271,8 +245,8 @@ class Loop(RopeTask):
     def reward(self, values: Mapping[str, Any]) -> float:
         """The Gymnasium environments' reward at a trial's end: REWARD_PENALTY for a loop,
         minus REWARD_PENALTY for an overstretching plan and again for a severed rope;
-        minus FAILED_PENALTY where the final rope was not checked (the trial failed)."""
-        if values.get("looped") is None:
+        minus FAILED_PENALTY where the trial failed (a status other than ok)."""
+        if values.get("looped") is None or values.get("status", Status.OK) != Status.OK:
             return -FAILED_PENALTY
         penalties = bool(values.get("overstretched")) + bool(values.get("severed"))
         return REWARD_PENALTY * (bool(values["looped"]) - penalties)
@@ -314,23 +288,24 @@ class Loop(RopeTask):
         final = execution.final_nodes
         try:
             crossings = crossings_from_above(final)
-            knot = knot_type(final)
+            framed = to_root_frame(final, trial.state.root_pose)
             values.update(
                 crossings=len(crossings),
-                knot=knot,
-                looped=bool(
-                    completed == len(result.demonstration.steps)
-                    and len(crossings) == 1
-                    and crossings[0][2]
-                    and knot == "unknot"
+                distortion_m2=shape_distortion(
+                    result.demonstration.final_nodes,
+                    framed,
+                    replace(trial.measure, rotation_starts=1),
                 ),
             )
-            framed = to_root_frame(final, trial.state.root_pose)
-            values["distortion_m2"] = shape_distortion(
-                result.demonstration.final_nodes, framed, replace(trial.measure, rotation_starts=1)
-            )
+            values["knot"] = knot = knot_type(final)
         except Exception as failure:  # noqa: BLE001 - the measurements so far are kept
             return Scores(values, f"loop check: {error_message(failure)}")
+        values["looped"] = bool(
+            completed == len(result.demonstration.steps)
+            and len(crossings) == 1
+            and crossings[0][2]
+            and knot == "unknot"
+        )
         return Scores(values)
 
 

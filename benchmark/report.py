@@ -896,11 +896,16 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
     if task.scores != PAPER_SCORES:
         rates = [column.name for column in task.scores if column.summary == "rate"]
         shown = plots.task_trial(trials, rates[0]) if rates else None
-        if config is None or demo is None or shown is None:
+        if not rates:
+            notes.append(f"The task {task.name} has no rate to show a trial by.")
+        elif config is None or demo is None:
             notes.append(
-                f"The figures are drawn for the paper's scores; the task {task.name} declares "
-                "its own, which its table summarises."
+                "The trial figures need the run's run.json and demos/; this folder lacks them."
             )
+        elif shown is None:
+            notes.append("No trial ran ok with every method, so no trial is shown.")
+        elif unknown := sorted(set(trials["method"]) - set(METHODS.names())):
+            notes.append(f"No trial is replayed: methods {', '.join(unknown)} are not registered.")
         else:
             methods = list(dict.fromkeys(trials["method"]))
             drawn.append(

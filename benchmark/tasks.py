@@ -251,6 +251,40 @@ def to_root_frame(points: np.ndarray, root_pose) -> np.ndarray:
     return framed
 
 
+def crossings_from_above(nodes: np.ndarray) -> list[tuple[float, float, bool]]:
+    """A rope's crossings seen from above: (s_near, s_far, far_over) for every pair of
+    segments that are not neighbours and cross in the table's plane, s the crossing's
+    position in segments from the root (s_near < s_far), far_over whether the part nearer
+    the free end lies on top there; in the order of the near segment, then the far one."""
+    planar, heights = nodes[:, :2], nodes[:, 2]
+    found = []
+    for near_segment in range(len(nodes) - 1):
+        start, along = planar[near_segment], planar[near_segment + 1] - planar[near_segment]
+        for far_segment in range(near_segment + 2, len(nodes) - 1):
+            other, across = planar[far_segment], planar[far_segment + 1] - planar[far_segment]
+            denominator = along[0] * across[1] - along[1] * across[0]
+            if abs(denominator) < 1e-15:
+                continue  # parallel
+            gap = other - start
+            t = (gap[0] * across[1] - gap[1] * across[0]) / denominator  # along the near one
+            u = (gap[0] * along[1] - gap[1] * along[0]) / denominator  # along the far one
+            if 0.0 <= t < 1.0 and 0.0 <= u < 1.0:
+                low, rise = heights[near_segment], heights[near_segment + 1]
+                high, climb = heights[far_segment], heights[far_segment + 1]
+                near = low + t * (rise - low)
+                far = high + u * (climb - high)
+                found.append((near_segment + t, far_segment + u, bool(far > near)))
+    return found
+
+
+def gripper_distance_3d(root: np.ndarray, grasp: np.ndarray, waypoints: np.ndarray) -> float:
+    """The largest straight-line distance between the root gripper at `root` (3,) and the free
+    gripper along a plan that starts at `grasp` (3,) and goes through `waypoints` (T, 3) in
+    straight lines (convex along each, so the largest is at a waypoint or the grasp)."""
+    path = np.vstack([grasp, waypoints])
+    return float(np.linalg.norm(path - root, axis=1).max())
+
+
 # The terminal reward's penalties (PaperScores.reward), in the distortion's unit (1e-5 m^2): an
 # overstretching plan or a severed rope costs as much as Table I's mean TPS-RPM distortion,
 # a failed trial more than either.

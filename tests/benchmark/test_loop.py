@@ -6,17 +6,12 @@ import numpy as np
 import pytest
 from tsmrpm_bench.config import load_config, parse_config
 from tsmrpm_bench.demonstration import record
-from tsmrpm_bench.loop import (
-    LOOP,
-    LOOP_SIMULATION,
-    BentRope,
-    crossings_from_above,
-    gripper_distance_3d,
-)
+from tsmrpm_bench.loop import LOOP, LOOP_SIMULATION, BentRope
 from tsmrpm_bench.methods import METHODS, RegistrationRequest
 from tsmrpm_bench.records import Observation
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.scene import Scene
+from tsmrpm_bench.tasks import crossings_from_above, gripper_distance_3d
 from tsmrpm_bench.trial import run_trial
 
 from tests.benchmark.runs import REPO
@@ -134,6 +129,9 @@ def test_planning_once_plans_the_second_step_from_the_first_observation(config, 
         (outcome,) = run_trial(config.trial(3), demonstration, scene, ("tsm-rpm-once",))
     assert outcome.row["status"] == "ok"
     assert outcome.observed[1] is outcome.observed[0]
+    # Registered onto the rope as first seen, the second step grasps short of the end.
+    first, second = outcome.row["grasp_nodes"].split(",")
+    assert first == str(ROPE.segments) and second != str(ROPE.segments)
 
 
 def test_a_rope_out_of_reach_ends_the_trial_in_its_first_step(config, demonstration):
@@ -144,7 +142,8 @@ def test_a_rope_out_of_reach_ends_the_trial_in_its_first_step(config, demonstrat
         (outcome,) = run_trial(far, demonstration, scene, ("scripted",))
     row = outcome.row
     assert row["status"] == "unreachable"
-    assert row["steps_completed"] == 0 and not row["looped"]
+    assert row["steps_completed"] == 0 and row["looped"] is None
+    assert LOOP.reward(row) == -50.0
     assert len(outcome.execution.step_records) == 1  # the second step was not attempted
 
 

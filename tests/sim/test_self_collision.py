@@ -6,12 +6,13 @@ from dataclasses import replace
 import numpy as np
 import pybullet as p
 import pytest
-from tsmrpm_bench.loop import LOOP_SIMULATION, crossings_from_above
+from tsmrpm_bench.loop import LOOP_SIMULATION
 from tsmrpm_bench.sim.config import MAX_SEGMENTS, RopeConfig, SimConfig
 from tsmrpm_bench.sim.execute import Run
 from tsmrpm_bench.sim.records import Grasp, Motion, Step
 from tsmrpm_bench.sim.rope import Rope
 from tsmrpm_bench.sim.scene import Scene
+from tsmrpm_bench.tasks import crossings_from_above
 
 ROPE = LOOP_SIMULATION.rope
 
@@ -124,10 +125,9 @@ def test_the_longest_rope_pybullet_keeps_right_is_the_longest_a_config_allows():
     client = p.connect(p.DIRECT)
     try:
         for segments in (MAX_SEGMENTS, MAX_SEGMENTS + 1):
-            rope = Rope.create(client, RopeConfig())
-            rope.config = RopeConfig()
-            object.__setattr__(rope.config, "segments", segments)  # past the config's check
-            rope = Rope.create(client, rope.config)
+            config = RopeConfig()
+            object.__setattr__(config, "segments", segments)  # past the config's check
+            rope = Rope.create(client, config)
             nodes = np.column_stack([np.arange(segments + 1) * 0.02, np.zeros(segments + 1)])
             rope.place(nodes)
             placed, speed = rope.nodes_and_speed()
