@@ -48,11 +48,15 @@ class RopeState:
         )
 
 
-# The columns of a row that name its rope state.
-ROPE_STATE_COLUMNS = (
+# The columns of a row that name where its rope's root lies and heads (any task's states).
+ROOT_POSE_COLUMNS = (
     Column("p0_x_m", "float", "root position P0, x (m)"),
     Column("p0_y_m", "float", "root position P0, y (m)"),
     Column("theta0_deg", "float", "root heading theta0 (deg)"),
+)
+# The columns of a row that name its rope state.
+ROPE_STATE_COLUMNS = (
+    *ROOT_POSE_COLUMNS,
     Column("l0_m", "float", "length of the first side L0 (m)"),
     Column("theta_c_deg", "float", "interior corner angle theta_c (deg)"),
 )

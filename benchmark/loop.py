@@ -22,11 +22,12 @@ from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 import numpy as np
-from tsmrpm_bench.grid import StateGrid
+from tsmrpm_bench.grid import ROOT_POSE_COLUMNS, StateGrid
 from tsmrpm_bench.records import Column, Scores, Status, TrialResult, error_message
 from tsmrpm_bench.sim.config import RopeConfig, SimConfig
 from tsmrpm_bench.sim.records import Cylinder, Grasp, Motion, Step
 from tsmrpm_bench.tasks import (
+    EXECUTION_SCORES,
     FAILED_PENALTY,
     REWARD_PENALTY,
     SHAPE_UNIT,
@@ -103,9 +104,7 @@ class BentRope:
 
 
 BENT_ROPE_COLUMNS = (
-    Column("p0_x_m", "float", "root position P0, x (m)"),
-    Column("p0_y_m", "float", "root position P0, y (m)"),
-    Column("theta0_deg", "float", "root heading theta0 (deg)"),
+    *ROOT_POSE_COLUMNS,
     Column("bend_at_m", "float", "arc length from the root at which the rope bends (m)"),
     Column("bend_deg", "float", "how far it turns there, to the left for positive (deg)"),
     Column("second_bend_at_m", "float", "arc length of its second bend (m)"),
@@ -176,10 +175,7 @@ LOOP_SCORES = (
         "True when that distance exceeds the rope's length",
         summary="rate",
     ),
-    Column(
-        "max_executed_distance_m", "float", "largest gripper distance the simulation reached (m)"
-    ),
-    Column("severed", "bool", "True when the simulated rope severed", summary="rate"),
+    *EXECUTION_SCORES,
     Column(
         "severed_step", "int", "the step in which it severed (0 the first); empty if it did not"
     ),

@@ -898,15 +898,10 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
         shown = plots.task_trial(trials, rates[0]) if rates else None
         if not rates:
             notes.append(f"The task {task.name} has no rate to show a trial by.")
-        elif config is None or demo is None:
-            notes.append(
-                "The trial figures need the run's run.json and demos/; this folder lacks them."
-            )
-        elif shown is None:
-            notes.append("No trial ran ok with every method, so no trial is shown.")
-        elif unknown := sorted(set(trials["method"]) - set(METHODS.names())):
-            notes.append(f"No trial is replayed: methods {', '.join(unknown)} are not registered.")
+        elif blocked := _unreplayable(config, demo, shown, trials):
+            notes.append(blocked)
         else:
+            assert shown is not None  # _unreplayable says why not otherwise
             methods = list(dict.fromkeys(trials["method"]))
             drawn.append(
                 plots.steps_figure(
@@ -916,15 +911,10 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
     else:
         drawn = plots.row_figures(trials, rope_length_m, figures, conditions.shared_registration)
         showcase = plots.showcase(trials)
-        if config is None or demo is None:
-            notes.append(
-                "The trial figures need the run's run.json and demos/; this folder lacks them."
-            )
-        elif showcase is None:
-            notes.append("No trial ran ok with every method, so no trial is shown.")
-        elif unknown := sorted(set(trials["method"]) - set(METHODS.names())):
-            notes.append(f"No trial is replayed: methods {', '.join(unknown)} are not registered.")
+        if blocked := _unreplayable(config, demo, showcase, trials):
+            notes.append(blocked)
         else:
+            assert showcase is not None  # _unreplayable says why not otherwise
             methods = list(dict.fromkeys(trials["method"]))
             drawn += plots.trial_figures(
                 showcase.trial_id, methods, config, demo, figures, showcase.why
@@ -944,6 +934,18 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
     model = type(config.observation) if config is not None else None
     (scratch / "README.md").write_text(folder_readme(task, model))
     return [*names, "figures", "report.md", "README.md"]
+
+
+def _unreplayable(config, demo, shown, trials: pd.DataFrame) -> str:
+    """Why no trial can be replayed for the report's figures (the note it writes instead), or
+    "" where `shown` can be, with the run's config and demonstration."""
+    if config is None or demo is None:
+        return "The trial figures need the run's run.json and demos/; this folder lacks them."
+    if shown is None:
+        return "No trial ran ok with every method, so no trial is shown."
+    if unknown := sorted(set(trials["method"]) - set(METHODS.names())):
+        return f"No trial is replayed: methods {', '.join(unknown)} are not registered."
+    return ""
 
 
 def _move_into(scratch: Path, out: Path, names: list[str]) -> list[Path]:

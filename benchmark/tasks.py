@@ -171,6 +171,13 @@ def one_grasp_step(state: RopeState, config: SimConfig, waypoints, yaws) -> Step
 # -- the paper's scores ----------------------------------------------------------------------
 
 SHAPE_UNIT = "1e-5 m²"
+# What the simulation did, for any task that executes grasps and motions.
+EXECUTION_SCORES = (
+    Column(
+        "max_executed_distance_m", "float", "largest gripper distance the simulation reached (m)"
+    ),
+    Column("severed", "bool", "True when the simulated rope severed", summary="rate"),
+)
 PAPER_SCORES = (
     Column(
         "distortion_m2",
@@ -203,10 +210,7 @@ PAPER_SCORES = (
         "True when that distance exceeds the rope's length (the paper's criterion)",
         summary="rate",
     ),
-    Column(
-        "max_executed_distance_m", "float", "largest gripper distance the simulation reached (m)"
-    ),
-    Column("severed", "bool", "True when the simulated rope severed", summary="rate"),
+    *EXECUTION_SCORES,
     Column(
         "severed_frame", "int", "the waypoint being approached when it severed; empty if it did not"
     ),
