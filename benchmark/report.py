@@ -247,9 +247,9 @@ def table1(
     table = pd.DataFrame(rows)
     rates = [c.name for c in _summarised(task) if c.summary == "rate"]
     counts = ["n", *rates, "ok", *[c for c in table if c.startswith("status_")]]
-    for column in counts:
-        if column in table:
-            table[column] = table[column].astype("Int64")
+    for name in counts:
+        if name in table:
+            table[name] = table[name].astype("Int64")
     return table
 
 

@@ -6,6 +6,7 @@ import sys
 import sysconfig
 import zipfile
 from email.parser import Parser
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -23,6 +24,7 @@ def wheel(tmp_path_factory) -> Path:
             "pip",
             "wheel",
             "--no-deps",
+            "--no-build-isolation",  # with the environment's pinned setuptools
             "--quiet",
             "-w",
             str(folder),
@@ -34,6 +36,50 @@ def wheel(tmp_path_factory) -> Path:
     )
     (path,) = folder.glob("tsmrpm-*.whl")
     return path
+
+
+def test_the_wheel_builds_without_a_warning(tmp_path):
+    built = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(tmp_path),
+            str(REPO),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert built.returncode == 0, built.stderr
+    assert "Warning" not in built.stdout + built.stderr
+
+
+def test_the_environment_is_the_pinned_set():
+    """`make install` installs exactly constraints.txt's versions: every distribution in this
+    environment is pinned there, at the version installed."""
+    pins = dict(
+        line.split("==")
+        for line in (REPO / "constraints.txt").read_text().splitlines()
+        if line and not line.startswith("#")
+    )
+    canonical = {name.lower().replace("_", "-"): version for name, version in pins.items()}
+    installed = {
+        d.metadata["Name"].lower().replace("_", "-"): d.version
+        for d in metadata.distributions()
+        if d.metadata["Name"] != "tsmrpm"
+    }
+    unpinned = sorted(set(installed) - set(canonical))
+    moved = sorted(
+        f"{n} {installed[n]} (pinned {canonical[n]})"
+        for n in installed
+        if n in canonical and installed[n] != canonical[n]
+    )
+    assert not unpinned and not moved, f"unpinned: {unpinned}; other versions: {moved}"
 
 
 def test_the_wheel_installs_only_the_project_s_own_top_level_names(wheel):
