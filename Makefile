@@ -3,7 +3,10 @@ VENV := .venv
 BIN := $(VENV)/bin
 # Exact versions of everything installed here (see its header); `make lock` rewrites it.
 CONSTRAINTS := constraints.txt
-PIP_INSTALL := $(BIN)/python -m pip install --quiet --constraint $(CONSTRAINTS)
+# setuptools' 20-line notice that a strict editable install uses build/__editable__.* (as
+# intended, below) is left out.
+PIP_INSTALL := PYTHONWARNINGS="ignore:Editable installation" \
+	$(BIN)/python -m pip install --quiet --constraint $(CONSTRAINTS)
 # What `make bench` needs, and what `make test` adds to it.
 BENCH_EXTRAS := bench
 ALL_EXTRAS := bench,dask,gym,test,docs,dev
@@ -13,6 +16,9 @@ PACKAGE_DIRS := tsmrpm benchmark benchmark/diagnostics sim assets $(wildcard ass
 INSTALL_INPUTS := $(VENV)/.tools pyproject.toml tsmrpm/__init__.py $(PACKAGE_DIRS)
 
 .PHONY: install install-bench test bench docs lint typecheck lock clean
+
+# mkdocs-material's notice of its successor, printed on every build, says nothing of the site.
+export NO_MKDOCS_2_WARNING := 1
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)

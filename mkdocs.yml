@@ -4,6 +4,8 @@ site_description: >-
   and a PyBullet benchmark that reproduces Table I of Tang et al., IROS 2016.
 docs_dir: docs
 strict: true
+# Pages as page.html, so the site opened from disk (file://) follows its links too.
+use_directory_urls: false
 
 theme:
   name: material

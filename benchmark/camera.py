@@ -3,16 +3,16 @@
 Before a step the scene is rendered from the configured camera (`sim.camera`), the pixels
 the segmentation mask gives to the rope are back-projected to world points, with a
 structured-light sensor's depth noise where asked, and averaged per voxel. What the methods
-get (:class:`records.Observation`):
+get (`records.Observation`):
 
 - `points`: the root first (where the root gripper holds it: the robot knows its own gripper),
   then the cloud, in the task's dimensions (the table's plane for the planar tasks);
 - `rope`: the rope traced in that cloud from the root with its known length
-  (:func:`tsmrpm.trace_rope`), the rope's nodes in order, or None where tracing failed;
+  (`tsmrpm.trace_rope`), the rope's nodes in order, or None where tracing failed;
 - `rope_length_m` and `root_pose`, as for the nodes.
 
 The arms and grippers are in the image and hide the rope they cover. A camera that sees none
-of the rope makes the trial `unobserved` (:class:`Unobserved`). With ``camera = "nodes"`` the
+of the rope makes the trial `unobserved` (`Unobserved`). With ``camera = "nodes"`` the
 model observes the rope's nodes instead, exactly or (with `depth_noise`) each but the root
 with isotropic Gaussian noise of the sensor's axial sigma at 1 m (1.9 mm): the reference the
 camera's rows are compared with.
@@ -45,10 +45,10 @@ class CameraObservation:
     Attributes
     ----------
     camera : {"overhead", "oblique", "custom", "nodes"}
-        A named placement (:data:`sim.camera.PLACEMENTS`), `position` and `target`
+        A named placement (`sim.camera.PLACEMENTS`), `position` and `target`
         ("custom"), or the rope's nodes (the reference).
     depth_noise : bool
-        Structured-light depth noise (:func:`sim.camera.structured_light_sigma_m`).
+        Structured-light depth noise (`sim.camera.structured_light_sigma_m`).
     width, height : int
         Image size in pixels.
     fov_deg : float

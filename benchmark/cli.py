@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import collections
 import os
 import signal
 import sys
@@ -10,6 +11,8 @@ import threading
 import time
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 import tsmrpm
 
@@ -20,16 +23,25 @@ MAX_TIMEOUT_S = 3600
 
 
 class _Progress:
-    """A bar with rate and ETA on a terminal; a plain line every 30 s otherwise."""
+    """A bar with rate and ETA on a terminal; a plain line every 30 s otherwise. The rate is
+    of the trials finished since the first one, over the last `window_s` at most: the
+    start-up (the demonstration, the workers, a first compile) is not in it, and a machine
+    that slows down or speeds up shows in the ETA within minutes. No ETA until two trials
+    are in."""
 
-    def __init__(self, stream=sys.stderr):
-        self.stream, self.tty = stream, stream.isatty()
-        self.started = time.monotonic()
+    def __init__(self, stream=sys.stderr, clock=time.monotonic, window_s: float = 300.0):
+        self.stream, self.tty, self.clock, self.window_s = stream, stream.isatty(), clock, window_s
+        self.started = clock()
         self.last_line = self.started
+        self.finished: collections.deque[tuple[float, int]] = collections.deque()
 
     def __call__(self, done: int, total: int) -> None:
-        now = time.monotonic()
-        rate = done / max(now - self.started, 1e-9)
+        now = self.clock()
+        self.finished.append((now, done))
+        while len(self.finished) > 2 and now - self.finished[1][0] > self.window_s:
+            self.finished.popleft()
+        first_s, first_done = self.finished[0]
+        rate = (done - first_done) / (now - first_s) if now > first_s else 0.0
         eta = (total - done) / rate if rate > 0 else float("inf")
         text = f"{done}/{total} trials  {rate:.2f}/s  ETA {_clock(eta)}"
         if self.tty:
@@ -104,6 +116,7 @@ def _run(args: argparse.Namespace) -> int:
             path = write_states(config, ids, args.out)
         print(f"{_counts(config, ids)} = {len(ids) * methods} rows; wrote {path}")
         return 0
+    _compile_registration()
     info = _sweep(args, config, ids)
     statuses = ", ".join(f"{k} {v}" for k, v in sorted(info["statuses"].items()))
     rate = info["trials_run"] / info["wall_s"] if info["wall_s"] > 0 else 0.0
@@ -112,6 +125,33 @@ def _run(args: argparse.Namespace) -> int:
         f"{info['wall_s']:.1f} s ({rate:.2f} trials/s); wrote {args.out / 'trials.csv'}"
     )
     return 0
+
+
+def _compile_registration(stream=sys.stderr, notice_after_s: float = 2.0) -> None:
+    """Compile the registration's kernels here, once, before the workers start (they then load
+    them from numba's cache), and say so when that takes long: on a machine's first run it
+    is about 16 s of CPU, and no trial finishes meanwhile."""
+    from tsmrpm.rpm import compiled_kernels
+
+    if compiled_kernels(required=False) is None:  # no numba: the NumPy backend compiles nothing
+        return
+    notice = threading.Timer(
+        notice_after_s,
+        lambda: print(
+            "compiling the registration (once on this machine, about 16 s of CPU; later runs "
+            "load it from numba's cache) ...",
+            file=stream,
+            flush=True,
+        ),
+    )
+    notice.daemon = True
+    notice.start()
+    try:
+        angles = np.linspace(0.0, np.pi / 2, 11)
+        rope = np.column_stack([np.cos(angles), np.sin(angles)]) * 0.2
+        tsmrpm.tps_rpm(rope, rope[::-1] + 0.01)
+    finally:
+        notice.cancel()
 
 
 def _counts(config, ids: list[int]) -> str:
@@ -129,13 +169,18 @@ def _sweep(args: argparse.Namespace, config, ids: list[int]) -> dict:
     from tsmrpm_bench.sweep import run_sweep
 
     def started(info: dict) -> None:
-        if info["trials_already_done"]:
+        done, kept = info["trials_already_done"], info["trials_kept_beyond_requested"]
+        if done or kept:
+            beyond = f"; {kept} more trials of this config in the folder are kept" if kept else ""
             print(
-                f"resuming {args.out}: {info['trials_already_done']} of {len(ids)} trials "
-                f"already done, running the other {len(ids) - info['trials_already_done']}",
+                f"resuming {args.out}: {done} of {len(ids)} trials already done, running the "
+                f"other {len(ids) - done}{beyond}",
                 flush=True,
             )
 
+    from tsmrpm_bench import configs
+
+    source = str(configs.resolve(args.config).resolve())
     workers = min(args.workers or os.cpu_count() or 1, len(ids))  # no more than trials
     head = f"{args.config}: {_counts(config, ids)}, task {config.task}"
     if args.executor == "process":
@@ -143,7 +188,7 @@ def _sweep(args: argparse.Namespace, config, ids: list[int]) -> dict:
         return run_sweep(
             config, args.out, ids, workers, resume=args.resume, progress=_Progress(),
             executor_info={"kind": "process", "workers": workers}, command=_command(),
-            started=started,
+            started=started, config_file=source,
         )  # fmt: skip
     from tsmrpm_bench.cluster import dask_executor
 
@@ -158,7 +203,7 @@ def _sweep(args: argparse.Namespace, config, ids: list[int]) -> dict:
         return run_sweep(
             config, args.out, ids, workers, resume=args.resume, progress=_Progress(),
             executor_factory=cluster.make, worker_lost=cluster.worker_lost,
-            executor_info=cluster.info, command=_command(), started=started,
+            executor_info=cluster.info, command=_command(), started=started, config_file=source,
         )  # fmt: skip
 
 

@@ -9,7 +9,7 @@ has been held by more dying workers than its `allowed-failures`; the local clust
 none, so a lost worker costs only the states it held, as in the process pool.
 
 `distributed` is an optional dependency (the `dask` extra); nothing here imports it before
-:func:`dask_executor` is entered.
+`dask_executor` is entered.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ class ClusterError(RuntimeError):
 
 @dataclass(frozen=True)
 class DaskExecutor:
-    """What :func:`run_sweep` needs of a cluster: executors on it, the number of worker
+    """What `run_sweep` needs of a cluster: executors on it, the number of worker
     threads to keep busy, and which exceptions mean that a worker died.
 
     Attributes

@@ -1,7 +1,7 @@
 """Comparing two runs: are their rows the same apart from timing, and how do Table I's
 figures move?
 
-Rows are matched on (trial_id, method), each run read through :func:`rows.read_rows`, so a
+Rows are matched on (trial_id, method), each run read through `rows.read_rows`, so a
 folder written in an older row format compares with a new one. Every column both runs have
 but the timing ones (`records.TIMING_COLUMNS`) and the config's fingerprint (`config_id`,
 which names the configs rather than measuring anything; the summary says when it differs)
@@ -61,7 +61,7 @@ class Difference:
 
 @dataclass(frozen=True)
 class Comparison:
-    """The outcome of :func:`compare_runs`.
+    """The outcome of `compare_runs`.
 
     Attributes
     ----------

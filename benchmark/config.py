@@ -15,8 +15,12 @@ A config has the sections below; every key is optional and defaults to the paper
 [methods.NAME]   a method's own fields (e.g. [methods.tps-rpm] anchored = true)
 ```
 
-A list of several values in [observation], [registration] or a [methods.NAME] table is swept:
-every combination of the swept values crosses the task's states.
+A setting in [observation], [registration] or a [methods.NAME] table is swept by
+``key = { sweep = [a, b] }``, or by the bare list ``key = [a, b]`` where the setting's value is
+not itself a list: every combination of the swept values crosses the task's states. A setting
+whose value is a list takes a bare list as its value (``start_pruning = []``, exhaustive
+starts) and is swept only by the explicit form. A method's settings dataclass (CPD's `config`)
+is a table of its own, ``[methods.cpd.config]``, whose settings sweep alike.
 """
 
 from __future__ import annotations
@@ -59,12 +63,13 @@ MAX_SEED = 2**63 - 1
 MAX_SETTINGS = 1_000  # combinations of swept settings
 # Settings a config may sweep (list several values), crossed with the grid like its axes.
 SWEEPABLE_SECTIONS = ("observation", "registration")
+SWEEP = "sweep"  # `key = { sweep = [a, b] }`: the explicit form of a sweep
 
 
 @dataclass(frozen=True)
 class BenchConfig:
     """A validated benchmark config (see the module docstring for the file format). It holds
-    plain data (names and settings); :meth:`trial` makes the frozen trial records."""
+    plain data (names and settings); `trial` makes the frozen trial records."""
 
     task: str = "straighten"
     methods: tuple[str, ...] = ("tps-rpm", "tsm-rpm")
@@ -148,14 +153,16 @@ class BenchConfig:
         (default the config's)."""
         own = dict(dict(self.method_settings).get(name, ()))
         prefix = f"methods.{name}."
-        own.update({k.removeprefix(prefix): v for k, v in (values or {}).items()
-                    if k.startswith(prefix)})  # fmt: skip
+        for key, value in (values or {}).items():
+            if key.startswith(prefix):
+                field_name, _, inner = key.removeprefix(prefix).partition(".")
+                own[field_name] = {**own.get(field_name, {}), inner: value} if inner else value
         method: object = METHODS.get(name)
         if not dataclasses.is_dataclass(method) or isinstance(method, type):
             raise TypeError(f"Expected the method {name!r} to be a dataclass, got {method!r}.")
         if "rpm" in {f.name for f in dataclasses.fields(method)}:
             own["rpm"] = registration or self.registration
-        return dataclasses.replace(method, **own) if own else method
+        return with_settings(method, own)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (for run.json), every value resolved; the observation's settings at the
@@ -186,7 +193,11 @@ class BenchConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> BenchConfig:
-        """The inverse of :meth:`to_dict` (e.g. the config saved in a run's run.json)."""
+        """The inverse of `to_dict` (e.g. the config saved in a run's run.json). The
+        config's plug-ins are imported first, since their tasks and methods name the rest;
+        PluginError where one cannot load."""
+        plugins = tuple(data.get("plugins", ()))
+        load_plugins(plugins)
         simulation = dict(data["simulation"])
         rope = RopeConfig(**simulation.pop("rope"))
         for name in ("root_arm_base", "free_arm_base"):
@@ -205,7 +216,7 @@ class BenchConfig:
             methods=tuple(data["methods"]),
             seed=data["seed"],
             trials=None if data["trials"] is None else tuple(data["trials"]),
-            plugins=tuple(data.get("plugins", ())),
+            plugins=plugins,
             grid=StateGrid(**{name: tuple(values) for name, values in data["grid"].items()}),
             demo_frames=data["demo_frames"],
             observation=observation,
@@ -215,13 +226,21 @@ class BenchConfig:
                 (name, tuple((key, value) for key, value in settings))
                 for name, settings in data.get("method_settings", ())
             ),
-            sweep=tuple((key, tuple(values)) for key, values in data.get("sweep", ())),
+            sweep=tuple(
+                (key, tuple(_deep_tupled(v) for v in values))
+                for key, values in data.get("sweep", ())
+            ),
         )
 
 
 def _tupled(value):
     """A list from JSON as the tuple a frozen record holds (a camera's position)."""
     return tuple(value) if isinstance(value, list) else value
+
+
+def _deep_tupled(value):
+    """Lists from JSON, at every depth, as the tuples a swept value was (start_pruning's)."""
+    return tuple(_deep_tupled(v) for v in value) if isinstance(value, list) else value
 
 
 # The observation models a config may name ([observation] model = ...).
@@ -304,9 +323,10 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
 
 
 def _swept(section: str, table: dict, source: str, sweep: list, model=NodeObservation) -> dict:
-    """`table` with each list of values replaced by its first; the lists of several values,
-    each value checked on its own, appended to `sweep` as ("section.key", values)."""
-    scalars = _first_values(table)
+    """`table` with each swept setting replaced by its first value; the sweeps of several
+    values, each value checked on its own, appended to `sweep` as ("section.key", values)."""
+    lists = _list_valued(RPMConfig()) if section == "registration" else set()
+    scalars = _first_values(table, lists, source, section)
 
     def check(key, item):
         if section == "observation":
@@ -314,31 +334,57 @@ def _swept(section: str, table: dict, source: str, sweep: list, model=NodeObserv
         # beside the section's other settings (their first values)
         return getattr(_dataclass(RPMConfig, {**scalars, key: item}, source, section), key)
 
-    _sweep_lists(section, table, check, source, sweep)
+    _sweep_lists(section, table, check, source, sweep, lists)
     return scalars
 
 
-def _first_values(table: dict) -> dict:
-    """`table` with each list of values replaced by its first."""
-    return {key: value[0] if isinstance(value, list) and value else value
-            for key, value in table.items()}  # fmt: skip
+def _list_valued(defaults: object) -> set[str]:
+    """The fields of the dataclass instance `defaults` whose value is itself a list (a tuple):
+    there a bare list is the value, and only ``{ sweep = [...] }`` sweeps it."""
+    return {f.name for f in dataclasses.fields(defaults)  # type: ignore[arg-type]
+            if isinstance(getattr(defaults, f.name), tuple)}  # fmt: skip
 
 
-def _sweep_lists(section: str, table: dict, check, source: str, sweep: list) -> None:
-    """Append each list of several values in `table`, every value `check(key, value)`ed on
-    its own, to `sweep` as ("section.key", values); a list of 1 is a scalar."""
+def _sweep_values(value, list_valued: bool, source: str, key: str) -> list | None:
+    """The values a setting sweeps, or None for a single value. ``{ sweep = [a, b] }`` is a
+    sweep; so is a bare list ``[a, b]`` of a setting whose value is not itself a list."""
+    if isinstance(value, dict) and set(value) == {SWEEP}:
+        values = value[SWEEP]
+        if not isinstance(values, list):
+            raise ConfigError(f"{source}: {key}'s sweep must be a list of values, got {values!r}")
+        return values
+    if isinstance(value, list) and not list_valued:
+        return value
+    return None
+
+
+def _first_values(table: dict, lists: set[str], source: str, section: str) -> dict:
+    """`table` with each swept setting replaced by its first value."""
+    first = {}
     for key, value in table.items():
-        if not isinstance(value, list):
+        values = _sweep_values(value, key in lists, source, f"{section}.{key}")
+        first[key] = values[0] if values else value
+    return first
+
+
+def _sweep_lists(
+    section: str, table: dict, check, source: str, sweep: list, lists: set[str]
+) -> None:
+    """Append each sweep of several values in `table`, every value `check(key, value)`ed on
+    its own, to `sweep` as ("section.key", values); a sweep of 1 is a single value."""
+    for key, value in table.items():
+        values = _sweep_values(value, key in lists, source, f"{section}.{key}")
+        if values is None:
             continue
-        if not value or len(value) > MAX_AXIS_VALUES:
+        if not values or len(values) > MAX_AXIS_VALUES:
             raise ConfigError(
                 f"{source}: {section}.{key} must list 1 to {MAX_AXIS_VALUES} values, got "
-                f"{len(value)}"
+                f"{len(values)}"
             )
-        checked = [check(key, item) for item in value]
+        checked = [check(key, item) for item in values]
         if len(set(checked)) != len(checked):  # 0 and 0.0, 1 and 1.0 are one value
             raise ConfigError(f"{source}: {section}.{key} lists a value twice")
-        if len(value) > 1:
+        if len(values) > 1:
             sweep.append((f"{section}.{key}", tuple(checked)))
 
 
@@ -369,34 +415,71 @@ def _methods(tables: dict, methods, source: str, sweep: list) -> tuple:
                     f"{source}: unknown key '{key}' in [{section}]; the method's settings are "
                     f"{', '.join(sorted(settable)) or 'none'}"
                 )
-        scalars = _first_values(table)
+        lists = _list_valued(method)
+        nested = {f.name: getattr(method, f.name) for f in dataclasses.fields(method)
+                  if dataclasses.is_dataclass(getattr(method, f.name))}  # fmt: skip
+        scalars = {key: _first_values(value, _list_valued(nested[key]), source,
+                                      f"{section}.{key}")
+                   if key in nested and isinstance(value, dict) else value
+                   for key, value in _first_values(table, lists | set(nested), source,
+                                                   section).items()}  # fmt: skip
         own = _method_fields(method, scalars, source, section)
 
         def check(key, item, method=method, scalars=scalars, section=section):
             return _method_fields(method, {**scalars, key: item}, source, section)[key]
 
-        _sweep_lists(section, table, check, source, sweep)
+        _sweep_lists(section, table, check, source, sweep, lists | set(nested))
+        for key in sorted(set(table) & set(nested)):  # [methods.NAME.FIELD]: a dataclass
+
+            def check_nested(inner, item, method=method, scalars=scalars, key=key,
+                             section=section):  # fmt: skip
+                values = {**scalars, key: {**scalars[key], inner: item}}
+                return _method_fields(method, values, source, section)[key][inner]
+
+            _sweep_lists(f"{section}.{key}", table[key], check_nested, source, sweep,
+                         _list_valued(nested[key]))  # fmt: skip
         settings.append((name, tuple(sorted(own.items()))))
     return tuple(settings)
 
 
 def _method_fields(method, table: dict, source: str, section: str) -> dict:
     """`table`'s values checked as the method's fields (by the type of their values on the
-    registered method), and the method made with them (its own checks)."""
-    values = {}
+    registered method; a settings dataclass such as CPD's `config` from its own table), and
+    the method made with them (its own checks)."""
+    values: dict[str, Any] = {}
     for key, value in table.items():
         default = getattr(method, key)
-        if not isinstance(default, bool | int | float | str):
+        if dataclasses.is_dataclass(default):
+            if not isinstance(value, dict):
+                raise ConfigError(
+                    f"{source}: {section}.{key} must be a table ([{section}.{key}]) of "
+                    f"{', '.join(f.name for f in dataclasses.fields(default))}"
+                )
+            _dataclass(type(default), value, source, f"{section}.{key}")
+            values[key] = {name: _checked(getattr(default, name), item, source,
+                                          f"{section}.{key}.{name}")
+                           for name, item in value.items()}  # fmt: skip
+            continue
+        if not isinstance(default, bool | int | float | str | tuple):
             raise ConfigError(
                 f"{source}: {section}.{key} is a {type(default).__name__}, which a config "
                 "does not set"
             )
         values[key] = _checked(default, value, source, f"{section}.{key}")
     try:
-        dataclasses.replace(method, **values)
+        with_settings(method, values)
     except (TypeError, ValueError) as error:
         raise ConfigError(f"{source}: [{section}] {error}") from None
     return values
+
+
+def with_settings(method: Any, settings: dict[str, Any]) -> Any:
+    """`method` with its fields set from `settings`; a settings dataclass field (CPD's
+    `config`) takes a dict of its own fields."""
+    values = {key: dataclasses.replace(getattr(method, key), **value)
+              if isinstance(value, dict) and dataclasses.is_dataclass(getattr(method, key))
+              else value for key, value in settings.items()}  # fmt: skip
+    return dataclasses.replace(method, **values) if values else method
 
 
 def _check_keys(data: dict, source: str) -> None:
@@ -668,7 +751,7 @@ def _dataclass(cls, table: dict, source: str, section: str, **extra):
 
 def _checked(default, value, source: str, key: str):
     """`value` checked against the type of the field's `default` (bool, int, float, a tuple
-    of numbers, str; anything else as it is)."""
+    of numbers or of such tuples, str; anything else as it is)."""
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
@@ -677,14 +760,23 @@ def _checked(default, value, source: str, key: str):
     elif isinstance(default, float):
         value = _number(value, source, key)
     elif isinstance(default, tuple):
-        if not isinstance(value, list) or len(value) != len(default):
-            raise ConfigError(
-                f"{source}: {key} must be a list of {len(default)} numbers, got {value!r}"
-            )
-        value = tuple(_number(v, source, key) for v in value)
+        value = _sequence(default, value, source, key)
     elif isinstance(default, str) and not isinstance(value, str):
         raise ConfigError(f"{source}: {key} must be a string, got {value!r}")
     return value
+
+
+def _sequence(default: tuple, value, source: str, key: str) -> tuple:
+    """A list as the tuple its field holds: of numbers, as many as `default` has (where it has
+    some), or of such tuples, any number of them (`start_pruning`'s stages)."""
+    if default and isinstance(default[0], tuple):
+        if not isinstance(value, list):
+            raise ConfigError(f"{source}: {key} must be a list of lists, got {value!r}")
+        return tuple(_sequence(default[0], item, source, key) for item in value)
+    if not isinstance(value, list) or (default and len(value) != len(default)):
+        size = f"{len(default)} " if default else ""
+        raise ConfigError(f"{source}: {key} must be a list of {size}numbers, got {value!r}")
+    return tuple(_number(v, source, key) for v in value)
 
 
 def _number(

@@ -2,22 +2,22 @@
 
 - `cpd` is the analogue of `tps-rpm`: the gripper poses are carried through CPD's
   displacement field z -> z + v(z) and its Jacobian (Eq. 8-9 with f = id + v,
-  :func:`tsmrpm.cpd_transfer`); the grasp is the observed point nearest the first warped
+  `tsmrpm.cpd_transfer`); the grasp is the observed point nearest the first warped
   waypoint.
 - `tsm-cpd` is the analogue of `tsm-rpm`: the training tangents are mapped through CPD's
-  correspondence (Eq. 11-13, :func:`tsmrpm.tsm_transfer` with a :class:`tsmrpm.CPDConfig`)
+  correspondence (Eq. 11-13, `tsmrpm.tsm_transfer` with a `tsmrpm.CPDConfig`)
   and integrated along the rope of known length, so it grasps a rope node.
 
 Set beside `tps-rpm` and `tsm-rpm`, the four rows separate what the registration does from
 what the tangent mapping does.
 
-The shared registration. :func:`tsmrpm_bench.methods.make_plans` uses a method's request only
+The shared registration. `tsmrpm_bench.methods.make_plans` uses a method's request only
 as a dictionary key (equal requests, one registration per state) and calls its
 ``register(demonstration, observation)``; it never looks inside. So these methods declare a
-request of their own kind, :class:`CPDRequest` (frozen, keyed by its `CPDConfig`), rather
+request of their own kind, `CPDRequest` (frozen, keyed by its `CPDConfig`), rather
 than registering inside `plan`: `cpd` and `tsm-cpd` with equal settings share one CPD
 registration per state, their `registration_s` count it as the built-ins count theirs, and a
-CPD request never equals a TPS-RPM :class:`~tsmrpm_bench.methods.RegistrationRequest`, so
+CPD request never equals a TPS-RPM `RegistrationRequest`, so
 nothing is shared across the two registrations. Nothing in the harness changes for it. As
 for `tsm-rpm`, the shared registration is the observed cloud's: where the known length
 resamples a noisy or sparse cloud, `tsm-cpd` registers the resampled rope anew (with the same
@@ -51,7 +51,7 @@ class CPDRequest:
     """Non-rigid CPD of a demonstration step's first frame onto the observed points, in the
     observation's dimensions.
 
-    Equal requests are one registration, as :class:`~tsmrpm_bench.methods.RegistrationRequest`.
+    Equal requests are one registration, as `RegistrationRequest`.
     """
 
     config: CPDConfig = CPDConfig()

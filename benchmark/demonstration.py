@@ -2,7 +2,7 @@
 
 The teacher stands in for the paper's human operator and uses the trials' arms, IK and grasps.
 Every frame of a step records the rope's nodes and the moving arms' poses when they reached
-that frame's waypoint. The record is :class:`records.Demonstration` (plain data).
+that frame's waypoint. The record is `records.Demonstration` (plain data).
 """
 
 from __future__ import annotations

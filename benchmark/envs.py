@@ -4,14 +4,14 @@ waypoint of the free gripper per action.
 Importing this module registers ``tsmrpm/Straighten-v0`` (the paper config's task and states),
 ``tsmrpm/Wind-v0`` (the wind config's) and ``tsmrpm/Loop-v0`` (the loop config's, observed in
 3D); ``gymnasium.make(id, config=...)`` takes any
-other config (a shipped config's name, a path, or a :class:`config.BenchConfig`).
+other config (a shipped config's name, a path, or a `config.BenchConfig`).
 
 An episode is one trial of the config, run through the sweep's own code paths: the trial
-record and its observation (:func:`trial.observe`), the IK tracking of :class:`sim.execute.Run`
-one waypoint at a time, and the task's scores (:class:`trial.TrialRecorder`), so that its row
-is the sweep's row of the same plan (:class:`MethodPolicy` shows it for the transfer methods).
+record and its observation (`trial.observe`), the IK tracking of `sim.execute.Run`
+one waypoint at a time, and the task's scores (`trial.TrialRecorder`), so that its row
+is the sweep's row of the same plan (`MethodPolicy` shows it for the transfer methods).
 
-The action (:data:`ACTION_FIELDS`, a Box bounded by the free arm's reach) is the free
+The action (`ACTION_FIELDS`, a Box bounded by the free arm's reach) is the free
 gripper's next TCP position and yaw, with a step's grasp, release and end. A *step* is a step
 of the task's demonstration: its first action lets go (``release`` >= 0.5) and grasps a rope
 node (``grasp`` rounded, -1 for none; read only at a step's first action) while the root arm
@@ -23,7 +23,7 @@ last step completes the episode (``terminated``), as does a severed rope or a fa
 `max_waypoints` waypoints, and the trial is scored there too.
 
 The reward is the task's `reward` of the row's scores at the episode's end (for the paper's
-scores: minus the distortion in 1e-5 m^2 and penalties, :meth:`tasks.PaperScores.reward`),
+scores: minus the distortion in 1e-5 m^2 and penalties, `tasks.PaperScores.reward`),
 plus at every step a shaped term, potential-based (Ng et al., 1999), so that it leaves the
 best policies unchanged: `shaping` times the change of
 ``-100 * mean_i |node_i - demonstrated_i|``, the mean distance in cm of the rope's nodes
@@ -132,7 +132,7 @@ def observation_space(models: list[Any], nodes: int, dim: int) -> spaces.Space:
 
 
 def _camera_observation(observation, segments: int) -> dict[str, np.ndarray]:
-    """A camera's observation as its space holds it (see :func:`observation_space`)."""
+    """A camera's observation as its space holds it (see `observation_space`)."""
     points = observation.points
     if len(points) > MAX_CLOUD_POINTS:  # the root, then the cloud evenly subsampled
         kept = np.linspace(1, len(points) - 1, MAX_CLOUD_POINTS - 1).round().astype(int)
@@ -249,7 +249,7 @@ class RopeEnv(gymnasium.Env):
         """Place a test state: ``options={"state": trial_id}`` (a trial id of the config, or
         one of its task's states), else one of the config's trials drawn by the seeded
         generator. The rope settles as it does before a sweep's first step. Raises
-        :class:`camera.Unobserved` where a camera sees none of the rope (the sweep's row is
+        `camera.Unobserved` where a camera sees none of the rope (the sweep's row is
         then `unobserved`)."""
         super().reset(seed=seed)
         trial_id = self._trial_id(dict(options or {}))
@@ -508,7 +508,7 @@ class MethodPolicy:
     Parameters
     ----------
     env : gymnasium.Env
-        A :class:`RopeEnv` (or one made by `gymnasium.make`).
+        A `RopeEnv` (or one made by `gymnasium.make`).
     method : str or Method
         A method's name (with the env config's settings, as its trials have them) or object.
     """

@@ -355,7 +355,7 @@ class Showcase:
 
 
 def showcase_trial(trials: pd.DataFrame, method: str = "tps-rpm") -> int | None:
-    """The id of :func:`showcase`'s trial; None if there is none."""
+    """The id of `showcase`'s trial; None if there is none."""
     shown = showcase(trials, method)
     return None if shown is None else shown.trial_id
 
@@ -410,7 +410,7 @@ def trial_figures(
     why: str = "",
 ) -> list:
     """Replay the trial with each method; its frames, tangent graphs and final renders. `why`
-    says why it is shown (:class:`Showcase`)."""
+    says why it is shown (`Showcase`)."""
     replays, images = {}, {}
     trial = config.trial(trial_id)
     name = f"State {trial.state_index}"
@@ -599,7 +599,7 @@ def camera_trial(
     trials: pd.DataFrame, config: BenchConfig, demo: Demonstration, figures: Path
 ) -> list:
     """A camera trial seen and planned: its depth image, the cloud with the true rope, the
-    rope traced in it, and each method's planned gripper path. The trial is :func:`showcase`'s
+    rope traced in it, and each method's planned gripper path. The trial is `showcase`'s
     among the rows a camera (not the nodes) observed, with depth noise where some had it."""
     from tsmrpm_bench.methods import make_plans
     from tsmrpm_bench.sim import camera as sim_camera

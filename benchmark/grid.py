@@ -1,6 +1,6 @@
 """The rope states of the paper's benchmark (Section V, Fig. 8): geometry and the test grid.
 
-The grid is the test states of the paper's tasks, `straighten` and `wind` (:mod:`tasks`).
+The grid is the test states of the paper's tasks, `straighten` and `wind` (`tasks`).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ own thickness). The rope is longer and thinner than the paper's and collides wit
 that the crossing holds.
 
 A trial succeeds when its final rope has the demonstration's crossing pattern seen from above
-(one crossing, the far part over), and the knot check (:func:`tsmrpm.knot_type`) finds no knot.
+(one crossing, the far part over), and the knot check (`tsmrpm.knot_type`) finds no knot.
 The test ropes are drawn from the run's seed around the straight training rope: its pose, two
 smooth bends, and where they lie.
 

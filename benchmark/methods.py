@@ -2,17 +2,17 @@
 
 A method is a frozen dataclass: its fields are its parameters, which a config's
 ``[methods.NAME]`` table sets (or sweeps), and its `label` names it in tables. A method that
-has a field `rpm` (a :class:`tsmrpm.RPMConfig`) gets the config's ``[registration]``
+has a field `rpm` (a `tsmrpm.RPMConfig`) gets the config's ``[registration]``
 settings there; no other method is given them. Before each step of a trial the method
-declares the registration it plans from (a :class:`RegistrationRequest`, or None if it
+declares the registration it plans from (a `RegistrationRequest`, or None if it
 registers on its own) and turns the demonstration's step and the latest observation into a
-:class:`records.Plan`; with `observes_once` it plans every step on the first observation.
+`records.Plan`; with `observes_once` it plans every step on the first observation.
 Methods whose requests are equal share one registration per trial: the request is the key,
 so two methods share only what really is the same registration. A method's
 `registration_s` is that registration's time plus its own planning, i.e. what the method
 alone would have cost.
 
-Adding a method is one file that calls :func:`register_method` (see :mod:`plugins`).
+Adding a method is one file that calls `register_method` (see `plugins`).
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ class Method(Protocol[RegistrationT]):
 
     def registration(self) -> Request[RegistrationT] | None:
         """The shared registration this method plans from (any frozen object with
-        ``register(step, observation)``, a :class:`Request`), or None."""
+        ``register(step, observation)``, a `Request`), or None."""
 
     def plan(
         self,
@@ -94,13 +94,39 @@ RequestT = TypeVar("RequestT")
 
 def register_method(method: MethodT) -> MethodT:
     """Make `method` available by its name (to configs, `show` and the report)."""
-    if not isinstance(method, Method):
+    old_form = _protocol_of_0_2(method)
+    if old_form or not isinstance(method, Method):
         raise TypeError(
-            "Expected a method with `name`, `label`, `registration` and `plan`, got "
-            f"{type(method)!r}."
+            "Expected a method with `name`, `label`, `registration()` and `plan(demonstration, "
+            f"step, observation, registration)` returning a Plan, got {type(method)!r}"
+            + (f", which {old_form}" if old_form else "")
+            + "."
         )
     METHODS.register(method)
     return method
+
+
+def _protocol_of_0_2(method: object) -> str:
+    """What marks `method` as written for version 0.2's protocol (`registration(config)`,
+    `plan(demonstration, observation, registration, config)`), or ''."""
+    import inspect
+
+    def parameters(name: str) -> list[str] | None:
+        function = getattr(method, name, None)
+        if not callable(function):
+            return None
+        try:
+            return list(inspect.signature(function).parameters)
+        except (TypeError, ValueError):
+            return None
+
+    registration, plan = parameters("registration"), parameters("plan")
+    if registration and len(registration) == 1 and plan and plan[-1:] == ["config"]:
+        return (
+            "has version 0.2's `registration(config)` and `plan(..., config)`: CHANGELOG.md's "
+            "0.3.0 Migration shows the new form"
+        )
+    return ""
 
 
 @dataclass(frozen=True)
@@ -278,7 +304,7 @@ class TsmRpm:
     With `known_length` (the default) the observed curve is taken as the rope of known
     length: resampled at equal arc lengths to the rope's nodes where noise or dropped points
     make it differ, so every plan keeps the rope's length (Theorem 1 with a known length,
-    :func:`tsmrpm.tsm_transfer`) and grasps a rope node; on exact observations this is the
+    `tsmrpm.tsm_transfer`) and grasps a rope node; on exact observations this is the
     paper's method bit for bit. Without it, the paper's method: the observed polyline's
     length is kept, and noise lengthens it.
     """

@@ -1,10 +1,10 @@
 """The records that cross the harness's parts: plain data, NumPy only.
 
-A config yields frozen :class:`Trial` records, each holding exactly the settings it uses; a
-trial observes the rope before each step (:class:`Observation`), asks each method for that
-step's :class:`Plan`, executes it and ends in one typed :class:`Row` per method, whose columns
-are the harness's own and the task's scores (:class:`Column`). :class:`Demonstration` is the
-task's recorded demonstration, step by step; :class:`Status` says how a trial ended.
+A config yields frozen `Trial` records, each holding exactly the settings it uses; a
+trial observes the rope before each step (`Observation`), asks each method for that
+step's `Plan`, executes it and ends in one typed `Row` per method, whose columns
+are the harness's own and the task's scores (`Column`). `Demonstration` is the
+task's recorded demonstration, step by step; `Status` says how a trial ended.
 
 Nothing here imports PyBullet: the config, the methods, the tasks, the report and `compare`
 read and write these records without the simulator.
@@ -159,10 +159,10 @@ class Observed:
 
 
 class ObservationModel(Protocol):
-    """The protocol of an observation model (:class:`NodeObservation` is the default): a
+    """The protocol of an observation model (`NodeObservation` is the default): a
     frozen dataclass whose fields are its settings (the config's ``[observation]``). A model
     that sees the scene (the camera) also declares ``needs_scene = True`` and `measured`
-    columns, and takes ``scene=`` in `observe` (:func:`trial.observe` passes it)."""
+    columns, and takes ``scene=`` in `observe` (`trial.observe` passes it)."""
 
     __dataclass_fields__: ClassVar[dict[str, Any]]
     columns: ClassVar[tuple[Column, ...]]  # its settings' columns, in every row
@@ -240,7 +240,7 @@ class PlannedGrasp:
     yaw : float
         The gripper's yaw when it closes.
     rigid : bool
-        A clamp rather than a point hold (see :class:`sim.records.Grasp`).
+        A clamp rather than a point hold (see `sim.records.Grasp`).
     on : {"points", "rope"}
     """
 
@@ -258,7 +258,7 @@ class PlannedGrasp:
 @dataclass(frozen=True)
 class Plan:
     """What a method tells the robot for one step: the arms that let go, the grasps to make
-    and the paths of the moving arms (:class:`sim.records.Motion`, waypoints (T, 3))."""
+    and the paths of the moving arms (`sim.records.Motion`, waypoints (T, 3))."""
 
     grasps: tuple[PlannedGrasp, ...]
     motions: tuple[Motion, ...]
@@ -439,11 +439,11 @@ class Trial:
         Its id in the config: ``setting * len(states) + state_index``.
     task : str
     state : object
-        The task's test state (for the paper's tasks a :class:`grid.RopeState`).
+        The task's test state (for the paper's tasks a `grid.RopeState`).
     state_index : int
         Its index among the task's states; with `seed` it seeds the observation's noise.
     observation : object
-        The observation model with its settings (:class:`NodeObservation` by default).
+        The observation model with its settings (`NodeObservation` by default).
     methods : tuple
         The method objects, each with its own parameters (and the RPM methods with the run's
         registration settings).
@@ -455,7 +455,7 @@ class Trial:
         first values), so that a score is one measure across a sweep.
     simulation : SimConfig
     config_id : str
-        The fingerprint of the config (:meth:`BenchConfig.fingerprint`).
+        The fingerprint of the config (`BenchConfig.fingerprint`).
     """
 
     trial_id: int

@@ -1,6 +1,6 @@
 """Reports of a run: Table I beside the paper's, figures, and report.md, with provenance.
 
-`write_report(OUT)` reads `OUT/trials.csv` through :func:`rows.trials_frame` (so folders of
+`write_report(OUT)` reads `OUT/trials.csv` through `rows.trials_frame` (so folders of
 older row formats read too), `OUT/run.json`, and `OUT/demos/` for the figures that replay a
 trial through the sweep's own trial path. It writes `table1.md`, `table1.csv`,
 `parameters.csv` (the methods' settings, joinable on `method`),
@@ -26,7 +26,7 @@ import pandas as pd
 from tsmrpm_bench.camera import CameraObservation
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.methods import METHODS, method_label
-from tsmrpm_bench.plugins import PluginError, load_plugins
+from tsmrpm_bench.plugins import PluginError
 from tsmrpm_bench.records import Column, Demonstration, DemonstrationError, ObservationModel
 from tsmrpm_bench.run_folder import (
     DEMOS,
@@ -628,6 +628,12 @@ def _table_notes(
         notes.append(conditions.paper_left_out)
     ours = table[table["source"] == "this run"]
     states = int(provenance["states"]) if provenance else None
+    named = provenance.get("config_states") if provenance else None
+    if states is not None and named and states < int(named):
+        notes.append(
+            f"This run covers {states} of the {named} states its config names (a run of "
+            "some trials, `--trials` or `--limit`, or an unfinished one)."
+        )
     if len(ours) and (table["source"] == "paper").any() and states != PAPER_TRIALS:
         covered = f"{states} of {PAPER_TRIALS} states" if states else "part"
         settings = int(provenance["settings"]) if provenance else 1
@@ -664,7 +670,7 @@ def provenance(
         "run_folder": str(out),
         "run_commit": info.get("git_commit", ""),
         "run_uncommitted_changes": info.get("git_uncommitted_changes", ""),
-        "config": shipped_config_name(config_data) or "custom",
+        "config": shipped_config_name(config_data) or info.get("config_file") or "custom",
         "config_id": info.get("config_id", ""),
         "task": (config_data or {}).get("task", ""),
         "run_started": info.get("first_started", info.get("started", "")),
@@ -673,6 +679,8 @@ def provenance(
         f"{info.get('workers', '?')} workers",
         "versions": ", ".join(f"{k} {v}" for k, v in info.get("versions", {}).items()),
         "states": int(states),
+        # the states the config names: its [run] trials, else all its task's states
+        "config_states": len(config.trials or config.states) if config else "",
         "settings": int(settings),
         "trials": int(trials["trial_id"].nunique()),
         "rows": len(trials),
@@ -855,8 +863,8 @@ def write_report(out: Path, partial: bool = False) -> list[Path]:
     if info and "finished" not in info and not partial:
         raise ReportError(unfinished_message(out, info))
     partial = partial and bool(info) and "finished" not in info
+    config, demo = _run_config(out, info)  # first: the run's plug-ins name its rows' task
     trials = load_trials(out, partial=partial)
-    config, demo = _run_config(out, info)
     if config is not None and set(trials["task"]) != {config.task}:
         raise ReportError(
             f"{out}: run.json is of the task {config.task}, its rows of "
@@ -997,14 +1005,12 @@ def _run_config(out: Path, info: dict) -> tuple[BenchConfig | None, Demonstratio
         return None, None
     try:
         config = BenchConfig.from_dict(info["config"])
-    except (TypeError, KeyError, ValueError):  # a config of an older version of the harness
-        return None, None
-    try:
-        load_plugins(config.plugins)
     except PluginError as error:
         raise ReportError(
             f"{out / 'run.json'}: the run's plug-ins cannot be loaded: {error}"
         ) from None
+    except (TypeError, KeyError, ValueError):  # a config of an older version of the harness
+        return None, None
     demo_path = out / DEMOS / f"{config.task}.npz"
     if not demo_path.exists():
         return config, None

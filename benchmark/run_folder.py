@@ -1,16 +1,16 @@
 """The run folder: its file names, its lock, its metadata and provenance, and the readers of its
 rows (in every format a version of the harness wrote). Every other part goes through here.
 
-- :func:`hold` locks `OUT/.lock` (``flock``) for as long as a run writes the folder. The
+- `hold` locks `OUT/.lock` (``flock``) for as long as a run writes the folder. The
   kernel drops the lock when the process ends, however it ends, so a killed run leaves no
   stale lock; a second run on the folder is refused while the first holds it.
-- :func:`write_json` writes through a temporary file and a rename, so `run.json` is always
-  either the old or the new one, never a torn one; :func:`environment` is the provenance it
+- `write_json` writes through a temporary file and a rename, so `run.json` is always
+  either the old or the new one, never a torn one; `environment` is the provenance it
   records (versions, git commit, machine).
-- :func:`check_resumable` compares the config with `run.json`'s and with the rows
+- `check_resumable` compares the config with `run.json`'s and with the rows
   themselves: every row carries its config's fingerprint (`config_id`), task, method and state
   values, so rows of another config are recognised even when `run.json` is gone.
-- :func:`read_rows` is the one reader of `trials.csv` (and `rows.csv`): it returns every row
+- `read_rows` is the one reader of `trials.csv` (and `rows.csv`): it returns every row
   in the current format, as the CSV would hold it, so folders written before a format change
   still read. The changes it undoes (old -> current): `overstretched`, `severed`: ``0``/``1``
   -> ``False``/``True``; `severed_frame`: ``-1`` when the rope did not sever -> empty;
@@ -116,10 +116,15 @@ def read_json(path: Path) -> dict:
 def check_resumable(out: Path, config: BenchConfig, info: dict, rows: list[dict]) -> None:
     """FolderError unless `info` (run.json's data) and `rows` (rows.csv's) are this config's."""
     saved = info.get("config")
-    if saved is not None and _without_trials(saved) != _without_trials(config.to_dict()):
+    ours = config.to_dict()
+    if saved is not None and _without_trials(saved) != _without_trials(ours):
+        differing = sorted(key for key in (set(saved) | set(ours)) - {"trials"}
+                           if saved.get(key) != ours.get(key))  # fmt: skip
         raise FolderError(
-            f"{out} holds a run of another config (run.json); resume it with the config it "
-            "was started with, or choose another output folder"
+            f"{out} holds a run of another config (run.json: {info.get('config_file') or '?'}, "
+            f"config_id {info.get('config_id', '?')}; this one's is {config.fingerprint()}, "
+            f"differing in {', '.join(differing)}); resume it with the config it was started "
+            "with, or choose another output folder"
         )
     fingerprint = config.fingerprint()
     for line, row in enumerate(rows, start=2):

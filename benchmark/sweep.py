@@ -3,14 +3,14 @@
 Rows are appended to `OUT/rows.csv` (flushed) as each state finishes, so killing the run loses
 only the states in flight, and `resume=True` runs exactly the missing ones. At the end
 `OUT/trials.csv` holds every row sorted by (trial_id, method). The runner is written against
-`concurrent.futures.Executor`: it submits a picklable :class:`TrialRunner`, which builds its
+`concurrent.futures.Executor`: it submits a picklable `TrialRunner`, which builds its
 scene once per process, so any executor runs it; the default is a pool of spawned processes,
 and `tsmrpm_bench.cluster` gives a Dask cluster's. A worker that dies takes the states it held
 with it (a process pool's: all in flight; a Dask worker's: those it was running or had
 queued): nothing more is submitted until the others finish, then the lost states are rerun
 one at a time, and the one that kills its worker again becomes a `worker_died` row, which a
-resumed run tries again. The workers die with the main process (:mod:`workers`), the folder
-is locked while the run writes it, and its metadata is written atomically (:mod:`run_folder`).
+resumed run tries again. The workers die with the main process (`workers`), the folder
+is locked while the run writes it, and its metadata is written atomically (`run_folder`).
 """
 
 from __future__ import annotations
@@ -157,15 +157,17 @@ def run_sweep(
     executor_info: dict | None = None,
     command: list[str] | None = None,
     started: Callable[[dict], None] | None = None,
+    config_file: str | None = None,
 ) -> dict:
     """Run every state in `trial_ids` not yet in OUT (all methods); returns run.json's data.
 
     `executor_factory(workers)` makes the executor (any `concurrent.futures.Executor`);
     `worker_lost(error)` tells an exception that means the worker running a state died (the
     state is rerun) from one the trial raised (which stops the sweep). `executor_info` is
-    recorded in run.json as "executor"; `started(info)` is called once run.json is written,
+    recorded in run.json as "executor", `command` and `config_file` (the config's path) as
+    themselves; `started(info)` is called once run.json is written,
     before the first state. The folder is locked while the run writes it
-    (:func:`folder.hold`); resuming checks that its run.json and rows are this config's.
+    (`folder.hold`); resuming checks that its run.json and rows are this config's.
 
     Raises
     ------
@@ -181,13 +183,14 @@ def run_sweep(
     with folder.hold(out):
         return _sweep(
             config, out, trial_ids, workers, resume, executor_factory, progress, worker_lost,
-            executor_info, command, started,
+            on_start=started,
+            provenance={"executor": executor_info, "command": command, "config_file": config_file},
         )  # fmt: skip
 
 
 def _sweep(
-    config, out, trial_ids, workers, resume, executor_factory, progress, worker_lost,
-    executor_info, command, on_start,
+    config, out, trial_ids, workers, resume, executor_factory, progress, worker_lost, *,
+    on_start, provenance: dict,
 ) -> dict:  # fmt: skip
     started = time.time()
     rows_path = out / ROWS
@@ -207,17 +210,18 @@ def _sweep(
     log = RowLog(rows_path, columns)  # first, so that a torn last line is gone before counting
     done = _finished_states(logged_rows(rows_path), config.methods)
     todo = [t for t in trial_ids if t not in done]
+    kept = len(done - set(trial_ids))  # this config's trials in the folder beyond the request
     workers = max(1, min(workers, len(todo)))  # never more workers than states to run
     info = {
         "config": config.to_dict(),
         "config_id": config.fingerprint(),
         "trials_requested": len(trial_ids),
         "trials_already_done": len(trial_ids) - len(todo),
+        "trials_kept_beyond_requested": kept,
         "workers": workers,
         "first_started": previous.get("first_started", previous.get("started", _now())),
         "started": _now(),
-        **({"executor": executor_info} if executor_info else {}),
-        **({"command": command} if command else {}),
+        **{key: value for key, value in provenance.items() if value},
         **folder.environment(),
     }
     with _writing(out / RUN):
@@ -235,13 +239,8 @@ def _sweep(
         raise SweepInterrupted(finished, len(trial_ids), interrupt) from None
     finally:
         log.close()
-    wanted = set(trial_ids)
-    with _writing(out / TRIALS):
-        rows = _write_trials(
-            out / TRIALS,
-            [r for r in logged_rows(rows_path) if int(r["trial_id"]) in wanted],
-            columns,
-        )
+    with _writing(out / TRIALS):  # every row of the folder: all of them are this config's
+        rows = _write_trials(out / TRIALS, logged_rows(rows_path), columns)
     statuses: dict[str, int] = {}
     for row in rows:
         statuses[row["status"]] = statuses.get(row["status"], 0) + 1

@@ -1,12 +1,12 @@
 """Manipulation tasks: each one object that owns its trial, registered by name as methods are
-(see :mod:`plugins`).
+(see `plugins`).
 
 A task owns
 - its test states (`states`): the paper's L grid for `straighten` and `wind`, or states
-  sampled from the run's seed (:class:`SampledStates`), and the columns that name a state;
+  sampled from the run's seed (`SampledStates`), and the columns that name a state;
 - its observation model (`observation_model`, set by the config's ``[observation]``): the
-  rope's nodes with noise and drops (:class:`records.NodeObservation`) by default;
-- optionally its own rope and layout (`simulation`, a :class:`sim.config.SimConfig`): the
+  rope's nodes with noise and drops (`records.NodeObservation`) by default;
+- optionally its own rope and layout (`simulation`, a `sim.config.SimConfig`): the
   defaults of a config's ``[simulation]`` for it (the paper's otherwise);
 - its demonstration, as the steps its scripted teacher makes on the training rope
   (`teacher`): grasps and releases by either arm, waypoints for one or both arms;
@@ -14,7 +14,7 @@ A task owns
 - its scores (`scores`, typed columns of its own, and `score`), from which the report builds
   its tables.
 
-The scene knows no task. A new task is one file that calls :func:`register_task`.
+The scene knows no task. A new task is one file that calls `register_task`.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ from tsmrpm import RPMConfig, shape_distortion
 
 @runtime_checkable
 class Task(Protocol):
-    """The protocol of a task (:class:`RopeTask` gives the defaults)."""
+    """The protocol of a task (`RopeTask` gives the defaults)."""
 
     @property
     def name(self) -> str: ...
@@ -300,7 +300,7 @@ class PaperScores:
     """The paper's scores (Section V) of a one-step rope task: the planned and executed
     gripper distance, overstretch and severing, and the final shape's distortion, ours and the
     paper's measure. A task's `distortion` may be replaced (the default is
-    :func:`planar_distortion`), and `paper_distortion` with it."""
+    `planar_distortion`), and `paper_distortion` with it."""
 
     scores: ClassVar[tuple[Column, ...]] = PAPER_SCORES
 

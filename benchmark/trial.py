@@ -1,12 +1,12 @@
 """One trial: a test rope state, observed before each step, planned by each method, executed
 and scored by its task.
 
-:func:`run_trial` is the one trial path: the sweep and the replay both call it. It returns a
-:class:`TrialOutcome` per method, whose `row` is a typed :class:`records.Row` (the task's
-columns, :func:`columns_of`). The first step is planned by every method from one observation
+`run_trial` is the one trial path: the sweep and the replay both call it. It returns a
+`TrialOutcome` per method, whose `row` is a typed `records.Row` (the task's
+columns, `columns_of`). The first step is planned by every method from one observation
 (methods with equal requests share its registration); each method's trial then runs its steps
 in one scene, observing the rope again before every later step. Whatever goes wrong becomes
-the row's status and error message, never an exception (:class:`records.Status`).
+the row's status and error message, never an exception (`records.Status`).
 """
 
 from __future__ import annotations

@@ -166,7 +166,7 @@ class Arm:
         return IKResult(joints=joints, error_m=error)
 
     def step_towards(self, position: np.ndarray, yaw: float, max_step: np.ndarray) -> float:
-        """Move the joints one tick towards :meth:`solve`'s solution, each by at most
+        """Move the joints one tick towards `solve`'s solution, each by at most
         `max_step` (rad); the TCP's distance from `position` then (FK)."""
         seed = self._joints
         joints, error = self._reach(position, yaw)
@@ -231,5 +231,5 @@ def _bullet_quaternion(matrix: np.ndarray) -> list[float]:
 
 
 def _downward_quaternion(yaw: float) -> list[float]:
-    """(x, y, z, w) of :func:`downward_orientation`: half a turn about (cos, sin)(yaw / 2)."""
+    """(x, y, z, w) of `downward_orientation`: half a turn about (cos, sin)(yaw / 2)."""
     return [float(np.cos(yaw / 2)), float(np.sin(yaw / 2)), 0.0, 0.0]

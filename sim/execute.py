@@ -1,6 +1,6 @@
 """Executing steps: grasp and release the rope, track the arms' waypoints by IK, sever if pulled.
 
-A trial is one or more :class:`~sim.records.Step` in one scene: :class:`Run` builds the scene,
+A trial is one or more `Step` in one scene: `Run` builds the scene,
 lets the rope settle, then performs the steps one at a time, so that the caller may observe the
 rope between them. A rigid grasp clamps a node (position and direction of its segment, as the
 root arm holds the root); a point grasp holds a node and lets the rope turn. Both are
@@ -29,8 +29,8 @@ _GRASP_REFINEMENTS = 50
 
 
 class Run:
-    """One trial's execution in `scene`: :meth:`start` builds it, :meth:`perform` runs a step,
-    :meth:`result` says how it went. The rope may be observed between steps (:meth:`nodes`)."""
+    """One trial's execution in `scene`: `start` builds it, `perform` runs a step,
+    `result` says how it went. The rope may be observed between steps (`nodes`)."""
 
     def __init__(self, scene: Scene, on_tick: Callable[[], None] | None = None):
         self.scene = scene
@@ -105,7 +105,7 @@ class Run:
     def begin_step(self, step: Step) -> Execution | None:
         """Start `step`: its releases and grasps, then the rope settles; the run's outcome if
         it ended there. Its motions' first yaws are where the arms' tracking starts; their
-        waypoints are reached by :meth:`reach`."""
+        waypoints are reached by `reach`."""
         if self.finished is not None:
             raise RuntimeError("Expected no step after the run ended.")
         self.step_index += 1
@@ -198,7 +198,7 @@ class Run:
     def reach(self, frame: int, targets: list[np.ndarray], yaws: list[float]) -> Execution | None:
         """Track the moving arms in straight lines to their waypoints `targets` (3,) at
         `yaws`, frame `frame` of the step; the run's outcome if it failed. A rope that severs
-        on the way stops the arms (:attr:`severed`)."""
+        on the way stops the arms (`severed`)."""
         config = self.scene.config
         step_length = config.max_tcp_speed_m_s * config.time_step_s
         turns = [
@@ -298,7 +298,7 @@ def execute_steps(
     fixtures: tuple[Cylinder, ...] = (),
     on_tick: Callable[[], None] | None = None,
 ) -> Execution:
-    """Run `steps` from a fresh build of `scene` (see :meth:`Run.start`), stopping at the
+    """Run `steps` from a fresh build of `scene` (see `Run.start`), stopping at the
     first that fails or severs the rope."""
     run = Run.start(scene, nodes, root_pose, fixtures, on_tick)
     for step in steps:

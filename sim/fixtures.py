@@ -1,4 +1,4 @@
-"""Standing a task's fixtures (plain records of :mod:`sim.records`) in a PyBullet client."""
+"""Standing a task's fixtures (plain records of `sim.records`) in a PyBullet client."""
 
 from __future__ import annotations
 

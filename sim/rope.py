@@ -23,7 +23,7 @@ ROPE_RGBA = (0.85, 0.1, 0.1, 1.0)
 
 
 class Rope:
-    """A rope body in one PyBullet client; build it with :meth:`Rope.create`."""
+    """A rope body in one PyBullet client; build it with `Rope.create`."""
 
     def __init__(self, client: int, body: int, config: RopeConfig):
         self.client = client
@@ -157,7 +157,7 @@ class Rope:
         return self.nodes_and_speed()[0]
 
     def nodes_and_speed(self) -> tuple[np.ndarray, float]:
-        """The nodes (see :meth:`nodes`) and the largest linear speed of any segment (m/s),
+        """The nodes (see `nodes`) and the largest linear speed of any segment (m/s),
         from one read of the link states."""
         client, length = self.client, self.config.segment_length_m
         com, orientation = p.getBasePositionAndOrientation(self.body, physicsClientId=client)

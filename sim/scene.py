@@ -34,8 +34,8 @@ class _World:
 class Scene:
     """One PyBullet client (DIRECT by default) and what is in it.
 
-    Use as a context manager, or call :meth:`close`. The arms and the rope are there once
-    :meth:`build` has loaded the world.
+    Use as a context manager, or call `close`. The arms and the rope are there once
+    `build` has loaded the world.
     """
 
     def __init__(self, config: SimConfig = SimConfig(), gui: bool = False):

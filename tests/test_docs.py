@@ -68,10 +68,22 @@ def test_site_builds_strictly(tmp_path):
     command += ["--config-file", str(ROOT / "mkdocs.yml")]
     build = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     assert build.returncode == 0, build.stdout + build.stderr
-    api = (site / "api" / "tsmrpm" / "index.html").read_text()
+    api = (site / "api" / "tsmrpm.html").read_text()
     rendered = set(re.findall(r'id="tsmrpm(?:\.\w+)*\.(\w+)"', api))
     missing = sorted(set(tsmrpm.__all__) - {"__version__"} - rendered)
     assert not missing, f"the API reference lacks {missing}"
+    # Docstrings are Markdown: no reStructuredText role is left raw on a page.
+    for page in sorted(site.rglob("*.html")):
+        roles = re.findall(r":(?:class|func|meth|mod|attr|data|exc):", page.read_text())
+        assert not roles, f"{page.relative_to(site)} shows {len(roles)} raw roles"
+    # Every link between pages names a file, so the site opened from disk follows it.
+    index = (site / "index.html").read_text()
+    internal = [
+        h for h in re.findall(r'href="([^"#:]+)"', index) if not h.endswith((".css", ".js"))
+    ]
+    assert internal and all(
+        h.endswith((".html", ".png", ".gif", ".svg", ".ico")) for h in internal
+    ), internal
 
 
 DOC_EXAMPLES = [

@@ -1,4 +1,4 @@
-"""Compiled annealing of TPS-RPM: the reference loop of :mod:`tsmrpm.rpm`, in numba.
+"""Compiled annealing of TPS-RPM: the reference loop of `tsmrpm.rpm`, in numba.
 
 The same algorithm step by step (Eq. 2, 4, 6, 7 with the same Sinkhorn stopping rule, the same
 rigid starts and the same pull of the affine part), written as loops over small arrays so that
@@ -14,7 +14,7 @@ on a machine (16-18 s here, once) and cached on disk (``cache=True``): later pro
 them in under a second. To keep that first compile short the kernels are plain loops: no
 array expressions (each compiles numba's shape checks and their error messages), no numba
 linear algebra (its LAPACK bindings took 20 of the 45 s this once cost). The BLAS and LAPACK
-calls left, the bending matrix once per call (:func:`bending_matrix`), the normal matrix from 48
+calls left, the bending matrix once per call (`bending_matrix`), the normal matrix from 48
 unknowns on and the rank-deficient fallback, are SciPy's, the library numba's own bindings
 call, made outside the compiled code (``objmode`` inside it).
 """

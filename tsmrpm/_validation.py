@@ -5,13 +5,13 @@ what it can compute with, and rejects the rest at the entry:
 
 - Arrays: a real numeric dtype (integer or floating; bool, complex, strings and objects are
   refused rather than silently converted: a complex array would lose its imaginary part),
-  finite, every entry of magnitude at most :data:`MAX_MAGNITUDE`.
+  finite, every entry of magnitude at most `MAX_MAGNITUDE`.
 - Scalars: a real number (int, float or a numpy real scalar; not bool, not a string), finite,
-  of the right sign, of magnitude at most :data:`MAX_MAGNITUDE` (a fit's weights instead have a
-  bound relative to the source's size, :func:`tsmrpm.tps.check_fit_scales`: lambda is in
+  of the right sign, of magnitude at most `MAX_MAGNITUDE` (a fit's weights instead have a
+  bound relative to the source's size, `tsmrpm.tps.check_fit_scales`: lambda is in
   length^2).
 - Settings of a config: the same for its numbers (positive ones also at least
-  :data:`MIN_POSITIVE`), and every count between a minimum and a stated maximum.
+  `MIN_POSITIVE`), and every count between a minimum and a stated maximum.
 - A config is an instance of its class (TypeError otherwise); everything else is ValueError.
 
 What the bounds cannot foresee, because it depends on how the arguments combine (a target a
@@ -88,7 +88,7 @@ def as_points(
 ) -> np.ndarray:
     """`value` as a finite float array of shape (N, dim); else ValueError naming `name`.
 
-    The entries must satisfy the rule of :func:`as_real_array` (|coordinate| <= `maximum`).
+    The entries must satisfy the rule of `as_real_array` (|coordinate| <= `maximum`).
     """
     points = as_real_array(value, name, maximum=math.inf)
     expected = f"(N, {dim})" if dim is not None else "(N, 2) or (N, 3)"
@@ -111,7 +111,7 @@ def as_array(
 ) -> np.ndarray:
     """Return `value` as a finite float array whose shape matches `shape` (None = any size).
 
-    The entries must satisfy the rule of :func:`as_real_array` (|entry| <= `maximum`).
+    The entries must satisfy the rule of `as_real_array` (|entry| <= `maximum`).
     """
     array = as_real_array(value, name, maximum=math.inf)
     matches = array.ndim == len(shape) and all(

@@ -10,7 +10,7 @@ tr(W^T G W), keeps the field smooth, and a uniform component of weight w absorbs
 Equation references are to Fig. 4 of the paper, which states every step used here. The map
 z -> z + v(z) and its Jacobian I + dv/dz are defined everywhere, so gripper poses are carried
 through it as through a thin plate spline (Eq. 8-9 of Tang et al.; see
-:mod:`tsmrpm.cpd_transfer`).
+`tsmrpm.cpd_transfer`).
 """
 
 from __future__ import annotations
@@ -148,13 +148,13 @@ class CPDTransform:
 
     def jacobian(self, points) -> np.ndarray:
         """Jacobian I + dv/dz of z -> z + v(z) at `points` : (K, D); (K, D, D), J[k, a, b] =
-        d(z + v)_a / dz_b, as :meth:`tsmrpm.TPS.jacobian`."""
+        d(z + v)_a / dz_b, as `tsmrpm.TPS.jacobian`."""
         return np.eye(self.dim) + self.displacement_jacobian(points)
 
 
 @dataclass(frozen=True)
 class CPDRegistration:
-    """Result of :func:`cpd`, in the caller's units.
+    """Result of `cpd`, in the caller's units.
 
     Attributes
     ----------
@@ -168,7 +168,7 @@ class CPDRegistration:
         The posteriors P[m, n] = P(m | x_n) (the E-step of Fig. 4) at the returned `warped`
         and `sigma2`: row m is source point m, column n target point n. Each column sums to 1
         minus the posterior of the outlier component; rows are not normalised. Oriented as
-        :attr:`tsmrpm.Registration.correspondence`, so a row's argmax is a source point's
+        `tsmrpm.Registration.correspondence`, so a row's argmax is a source point's
         match, as in Eq. (11) of Tang et al.
     correspondence_targets : (M, D) array
         sum_n P[m, n] x_n / sum_n P[m, n], where the mixture puts each source point; a source

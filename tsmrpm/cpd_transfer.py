@@ -1,6 +1,6 @@
 """Trajectory transfer by CPD: warp demonstrated gripper poses through z -> z + v(z).
 
-The poses are carried as :func:`tsmrpm.tps_transfer` carries them through a TPS f (Eq. 8-9 of
+The poses are carried as `tsmrpm.tps_transfer` carries them through a TPS f (Eq. 8-9 of
 the paper), with f(z) = z + v(z) the map of a non-rigid CPD registration and J_f = I + dv/dz.
 """
 
@@ -17,7 +17,7 @@ from tsmrpm.transfer import check_transfer, warp_lifted
 
 @dataclass(frozen=True)
 class CPDTransfer:
-    """Result of :func:`cpd_transfer`.
+    """Result of `cpd_transfer`.
 
     Attributes
     ----------
@@ -47,8 +47,8 @@ def cpd_transfer(
 ) -> CPDTransfer:
     """Register `train_points` onto `test_points` by CPD and warp a demonstrated trajectory.
 
-    The arguments are those of :func:`tsmrpm.tps_transfer`, with a :class:`CPDConfig`
-    instead of an :class:`RPMConfig` (CPD takes no fixed pairs).
+    The arguments are those of `tsmrpm.tps_transfer`, with a `CPDConfig`
+    instead of an `RPMConfig` (CPD takes no fixed pairs).
 
     Parameters
     ----------

@@ -19,7 +19,7 @@ def tps_rpm_many(
     fixed_pairs=None,
     workers: int | None = None,
 ) -> list[Registration]:
-    """:func:`tps_rpm` of each pair, in threads; the same results as calling it pair by pair.
+    """`tps_rpm` of each pair, in threads; the same results as calling it pair by pair.
 
     Parameters
     ----------
@@ -31,7 +31,7 @@ def tps_rpm_many(
     config : RPMConfig
         The same settings for every registration.
     fixed_pairs : sequence of (i, j), optional
-        Known correspondences, the same for every registration (see :func:`tps_rpm`).
+        Known correspondences, the same for every registration (see `tps_rpm`).
     workers : int, optional
         Threads to use; default the number of CPUs. The compiled backend releases the GIL for
         the annealing, which is nearly all of a registration's time, so the threads run on all
@@ -41,7 +41,7 @@ def tps_rpm_many(
     -------
     list of Registration
         In the order of `targets`. Each registration is computed exactly as by one call of
-        :func:`tps_rpm`, whatever the number of workers.
+        `tps_rpm`, whatever the number of workers.
     """
     config = as_config(config, RPMConfig)
     targets = [as_points(t, f"targets[{k}]") for k, t in enumerate(_as_list(targets, "targets"))]

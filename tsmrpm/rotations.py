@@ -62,7 +62,7 @@ def orthogonalize(
 def orthogonalize_checked(
     matrices: np.ndarray, method: str = "svd", approach_axis: int | None = None
 ) -> np.ndarray:
-    """:func:`orthogonalize` of finite float `matrices` (..., n, n) that are already checked."""
+    """`orthogonalize` of finite float `matrices` (..., n, n) that are already checked."""
     dim = matrices.shape[-1]
     check_orthogonalization(method, approach_axis, dim)
     if method == "svd":

@@ -111,14 +111,14 @@ class RPMConfig:
     backend : {"auto", "compiled", "numpy"}
         How the annealing runs; the result is the same up to rounding (about 1e-13). "numpy" is
         the reference implementation in this module. "compiled" is the same algorithm compiled
-        by numba (:mod:`tsmrpm._compiled`), 10-40 times faster on ropes of tens of points; it
+        by numba (`tsmrpm._compiled`), 10-40 times faster on ropes of tens of points; it
         raises ImportError without numba. "auto" takes "compiled" when numba imports, else
         "numpy".
 
     Bounds, checked on construction (ValueError naming the field): the positive settings (T0,
     T_min, outlier_distance, sinkhorn_tol, normalized_radius) lie in [1e-150, 1e150], the
     non-negative ones (lam0, lam_min, affine_regularization) in [0, 1e150], as every number the
-    library takes (see :mod:`tsmrpm._validation`); affine_regularization times the largest
+    library takes (see `tsmrpm._validation`); affine_regularization times the largest
     lambda is at most 1e150; the schedule has at most MAX_ANNEALING_STEPS (10,000) steps;
     inner_iterations <= 100, sinkhorn_iterations <= 10,000 and rotation_starts <= 360.
     """
@@ -227,7 +227,7 @@ def _checked_pruning(stages) -> tuple[tuple[float, float], ...]:
 
 @dataclass(frozen=True)
 class Registration:
-    """Result of :func:`tps_rpm`.
+    """Result of `tps_rpm`.
 
     Attributes
     ----------
@@ -290,7 +290,7 @@ def tps_rpm(source, target, config: RPMConfig = RPMConfig(), fixed_pairs=None) -
         If `config` is not an RPMConfig.
     ValueError
         Naming the argument, for clouds the library does not take (see
-        :mod:`tsmrpm._validation`: real, finite, coordinates at most 1e150 in magnitude), and
+        `tsmrpm._validation`: real, finite, coordinates at most 1e150 in magnitude), and
         for clouds whose scales would make the registration overflow: in the schedule's units
         (after `normalize`) the clouds must lie within 1e150 of the source's centroid and
         lambda over the source's RMS radius^2 (radius in 3D) be at most 1e300. A registration
@@ -701,7 +701,7 @@ def _load_compiled():
 
 
 def compiled_kernels(required: bool = True):
-    """The compiled module :mod:`tsmrpm._compiled` (numba imported on first call), or None
+    """The compiled module `tsmrpm._compiled` (numba imported on first call), or None
     (`required` False) / ImportError (`required` True) when numba is not installed."""
     loaded = _load_compiled()
     if isinstance(loaded, ImportError):

@@ -29,7 +29,7 @@ def shape_distortion(a, b, config: RPMConfig = RPMConfig()) -> float:
         bending energy of f, plus T_final sum m log m (<= 0). It ignores rigid motion and most of
         a uniform scale (absorbed by f's affine part), grows with bending differences through the
         lambda term, and is near 0 for shapes equal up to a rigid motion. It is not a distance in
-        millimetres: see :func:`shape_rms_distance` for one.
+        millimetres: see `shape_rms_distance` for one.
     """
     config = as_config(config, RPMConfig)
     a = as_points(a, "a")
@@ -67,7 +67,7 @@ def _arc_fractions(curve: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class StretchCheck:
-    """Result of :func:`stretch_check`.
+    """Result of `stretch_check`.
 
     Attributes
     ----------

@@ -79,7 +79,7 @@ def check_fit_scales(
     The source (called `source` in messages) must have radius 0 (coincident points, which are
     not rescaled) or at least MIN_POSITIVE; the weights `regularization` and `affine`, each
     (name, largest value), at most MAX_NORMALISED_WEIGHT once divided by radius^power (the
-    kernel's power for lambda, 2 for the affine pull), as :meth:`TPSBasis.fit` divides them.
+    kernel's power for lambda, 2 for the affine pull), as `TPSBasis.fit` divides them.
     """
     if radius == 0:
         return
@@ -99,7 +99,7 @@ def check_fit_scales(
 
 @dataclass(frozen=True)
 class TPS:
-    """A fitted thin plate spline x -> f(x) in R^n. Build it with :func:`fit_tps`.
+    """A fitted thin plate spline x -> f(x) in R^n. Build it with `fit_tps`.
 
     Internally f(x) = shift + scale * g((x - shift) / scale), where g is a TPS in normalised
     coordinates with parameters `centers`, `weights`, `linear`, `translation`.
@@ -267,7 +267,7 @@ class TPSBasis:
         affine_regularization: float = 0.0,
         affine_target: np.ndarray | None = None,
     ) -> TPS:
-        """Fit with inputs already checked; see :func:`fit_tps` for the meaning of each.
+        """Fit with inputs already checked; see `fit_tps` for the meaning of each.
 
         `affine_target` (n, n), default the identity, is what `affine_regularization` pulls the
         linear part towards.
@@ -315,7 +315,7 @@ class TPSBasis:
         )
 
     def at_source(self, transform: TPS) -> np.ndarray:
-        """f(source) for a `transform` returned by :meth:`fit` (its kernel values are K)."""
+        """f(source) for a `transform` returned by `fit` (its kernel values are K)."""
         norm = self.normalisation
         u = (self.source - norm.shift) / norm.scale
         warped = (

@@ -13,7 +13,7 @@ from tsmrpm.rpm import Registration, RPMConfig, tps_rpm
 
 @dataclass(frozen=True)
 class TPSTransfer:
-    """Result of :func:`tps_transfer`.
+    """Result of `tps_transfer`.
 
     Attributes
     ----------
@@ -62,7 +62,7 @@ def tps_transfer(
     approach_axis : int
         The column of each rotation kept by "cross"; default the last (the gripper's z axis).
     fixed_pairs : sequence of (i, j), optional
-        Known correspondences passed to :func:`tps_rpm`.
+        Known correspondences passed to `tps_rpm`.
     """
     config = as_config(config, RPMConfig)
     train_points, test_points, positions, rotations = check_transfer(
@@ -74,7 +74,7 @@ def tps_transfer(
 
 def check_transfer(train_points, test_points, positions, rotations, orthogonalization,
                    approach_axis):  # fmt: skip
-    """The arguments of a trajectory transfer (:func:`tps_transfer`, :func:`cpd_transfer`)
+    """The arguments of a trajectory transfer (`tps_transfer`, `cpd_transfer`)
     as checked float arrays: (train_points, test_points, positions, rotations or None)."""
     train_points = as_points(train_points, "train_points")
     cloud_dim = train_points.shape[1]
@@ -100,7 +100,7 @@ def warp_poses(
     orthogonalization: str = "svd",
     approach_axis: int | None = None,
 ) -> TPSTransfer:
-    """Warp checked poses through an existing registration (Eq. 8-9); see :func:`tps_transfer`."""
+    """Warp checked poses through an existing registration (Eq. 8-9); see `tps_transfer`."""
     transform = registration.transform
     warped, warped_rotations = warp_lifted(
         lambda points: transform._values(points, "positions"),

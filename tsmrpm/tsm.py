@@ -28,13 +28,13 @@ MAX_NODES = 10_000
 
 @dataclass(frozen=True)
 class TSMTransfer:
-    """Result of :func:`tsm_transfer`.
+    """Result of `tsm_transfer`.
 
     Attributes
     ----------
     grasp_index : int
         j_G, the test node the moving gripper holds (Eq. 11): an index into `test_points`, or
-        with `rope_length` into the rope's nodes (see :func:`tsm_transfer`). Eq. (11) can pick
+        with `rope_length` into the rope's nodes (see `tsm_transfer`). Eq. (11) can pick
         the root, 0, where the training grasp node found no match (e.g. points were dropped);
         a caller whose arm cannot take that node must not send the plan.
     positions : (T, n) array
@@ -47,7 +47,7 @@ class TSMTransfer:
         Unit tangents Psi^t of the test segments (Eq. 10 or 13).
     rotations : (T, n, n) array
         A gripper frame per frame, first column along the tangent at the grasp node (see
-        :func:`tsmrpm.rotations.frames_along`; a yaw about the table's normal in 2D).
+        `tsmrpm.rotations.frames_along`; a yaw about the table's normal in 2D).
     registration : Registration or CPDRegistration
         The Cartesian registration of the curves ("cartesian"; a CPDRegistration when
         registered by CPD) or of their tangent graphs ("tangent").
@@ -90,9 +90,9 @@ def tsm_transfer(
         Settings of the registration. Default: ``RPMConfig()`` for "cartesian", and
         ``RPMConfig(rotation_starts=1)`` for "tangent", whose graphs already share the
         arc-length axis and have their end segments anchored to each other. A
-        :class:`tsmrpm.CPDConfig` ("cartesian" only, no `fixed_pairs`) registers the curves by
+        `tsmrpm.CPDConfig` ("cartesian" only, no `fixed_pairs`) registers the curves by
         non-rigid CPD instead of TPS-RPM, and Eq. (11-13) map through CPD's posteriors; it is
-        the default when `registration` is a :class:`tsmrpm.CPDRegistration`.
+        the default when `registration` is a `tsmrpm.CPDRegistration`.
     variant : {"cartesian", "tangent"}
         "cartesian" (Eq. 13, the default, which the paper found to work best): register the
         curves in Cartesian space and map training tangents with its correspondence.

@@ -2,7 +2,7 @@
 
 A camera sees a rope as a cloud: more points than the rope has nodes, unevenly dense, noisy,
 with stretches hidden. Each family below samples such clouds around ropes whose nodes are
-known, registers the training rope onto the cloud with :func:`tsmrpm.tps_rpm`, and counts a
+known, registers the training rope onto the cloud with `tsmrpm.tps_rpm`, and counts a
 registration *good* when the warped training nodes land within 1 cm RMS of the test rope's
 nodes and both ends within 1.5 cm. The families:
 

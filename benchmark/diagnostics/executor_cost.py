@@ -1,8 +1,8 @@
 """What the sweep's executor itself costs per state: the local process pool against Dask.
 
-The sweep's own path (:func:`sweep._run_all`: submit the runner, run it in a worker, return the
+The sweep's own path (`sweep._run_all`: submit the runner, run it in a worker, return the
 rows, log them to rows.csv) runs states whose runner returns their rows without simulating
-(:class:`NullRunner`). The cost of 220 such states less that of 20, over 200, is the
+(`NullRunner`). The cost of 220 such states less that of 20, over 200, is the
 executor's own cost per state: in wall time, and in CPU of this process and of its children
 (the workers, counted once they have exited), with one worker. Medians of `rounds`.
 

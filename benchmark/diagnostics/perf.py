@@ -1,8 +1,8 @@
 """Speed figures: registration time, and the cost of a simulation step with both arms tracking.
 
 Each figure is the median of repeats, next to a baseline measured in the same process: a page
-of NumPy TPS-RPM (:mod:`baseline_rpm`) for registration, the rope and table alone for the
-simulation. :func:`run_perf` is the benchmark of record (`tsmrpm-bench perf`): the
+of NumPy TPS-RPM (`baseline_rpm`) for registration, the rope and table alone for the
+simulation. `run_perf` is the benchmark of record (`tsmrpm-bench perf`): the
 registration table (N = 21, 50, 100, 200 in 2D, 21 onto a 500-point cloud, 21 and 41 in 3D),
 the many-registration throughput, the first call in a fresh process, the simulation step
 costs and the Gymnasium environment's steps per second under a random policy, in perf.json.
@@ -274,7 +274,7 @@ def cloud_cost(rows: list[dict]) -> dict:
 
 
 def many_throughput(plans: int = 60, workers: int | None = None) -> dict:
-    """Registrations per second of :func:`tps_rpm_many` on grid ropes, `plans` default
+    """Registrations per second of `tps_rpm_many` on grid ropes, `plans` default
     registrations and twice as many one-start ones (the benchmark's mix), serial and on
     `workers` threads, and the time the paper sweep's registrations would take."""
     workers = workers or os.cpu_count() or 1
@@ -336,7 +336,7 @@ def run_perf(out_dir: Path, trials: int = 3, cases=CASES) -> dict:
     Returns the figures: "registration" (the table, one dict per row), "clouds" (each cloud
     row's time against its nodes' row), "many", "first_call", "simulation", "camera", "gym"
     and "context";
-    :func:`format_perf` prints them.
+    `format_perf` prints them.
     """
     started = time.perf_counter()
     registration = _on_one_core(cases)
@@ -396,7 +396,7 @@ def _backend_name() -> str:
 
 
 def format_perf(figures: dict) -> str:
-    """The figures of :func:`run_perf` as text: the table, then one line per other figure."""
+    """The figures of `run_perf` as text: the table, then one line per other figure."""
     header = (
         f"{'case':32s} {'baseline':>9} {'default':>8} {'x':>6} {'exhaust':>8} {'x':>5} "
         f"{'plain':>7} {'x':>5} {'distort':>8} {'x':>5} {'numpy-ref':>9} {'x':>5}"

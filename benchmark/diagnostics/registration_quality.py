@@ -112,7 +112,7 @@ def evaluate_observed(config, trial_id: int, scene) -> list[dict]:
 
 
 def measure_observed(config, trial_ids: list[int]) -> pd.DataFrame:
-    """:func:`evaluate_observed` of every trial in `trial_ids`, in order, in one scene."""
+    """`evaluate_observed` of every trial in `trial_ids`, in order, in one scene."""
     from tsmrpm_bench.sim.scene import Scene
 
     rows: list[dict] = []

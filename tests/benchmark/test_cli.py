@@ -125,3 +125,41 @@ def test_a_sweep_s_dry_run_counts_trials_states_settings_and_rows(tmp_path, caps
     assert main(["run", "--config", "camera", "--out", str(tmp_path / "o"), "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "1920 trials (320 states x 6 settings) x 4 methods = 7680 rows" in out
+
+
+def test_the_eta_leaves_out_the_start_up_and_follows_the_recent_rate():
+    import io
+
+    from tsmrpm_bench.cli import _Progress
+
+    now = [0.0]
+    stream = io.StringIO()
+    progress = _Progress(stream, clock=lambda: now[0], window_s=300.0)
+    now[0] = 80.0  # the demonstration, the workers, a first compile
+    progress(1, 1801)
+    assert "ETA --:--" in stream.getvalue()  # one trial is no rate
+    for done in range(2, 102):  # then one trial a second
+        now[0] += 1.0
+        progress(done, 1801)
+    line = stream.getvalue().splitlines()[-1]  # a line every 30 s off a terminal
+    assert line == "91/1801 trials  1.00/s  ETA 0:28:30"  # 1710 s to go, not 1710 x 1.8
+    for done in range(102, 702):  # the machine slows to one trial in 2 s
+        now[0] += 2.0
+        progress(done, 1801)
+    assert "0.50/s" in stream.getvalue().splitlines()[-1]
+
+
+def test_a_first_compile_of_the_registration_is_announced_and_a_cached_one_is_not(tmp_path):
+    compile_it = [
+        sys.executable,
+        "-c",
+        "from tsmrpm_bench.cli import _compile_registration as c; c()",
+    ]
+    environment = {**__import__("os").environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+
+    first = subprocess.run(compile_it, env=environment, capture_output=True, text=True, timeout=600)
+    again = subprocess.run(compile_it, env=environment, capture_output=True, text=True, timeout=600)
+
+    assert first.returncode == 0 and again.returncode == 0, first.stderr + again.stderr
+    assert "compiling the registration (once on this machine" in first.stderr
+    assert "compiling" not in again.stderr

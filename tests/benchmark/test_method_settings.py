@@ -56,7 +56,7 @@ def test_configs_without_method_tables_keep_their_dict():
         ({"tps-rpm": {"anchored": [True, True]}}, "methods.tps-rpm.anchored lists a value twice"),
         (
             {"cpd": {"config": 1.0}},
-            "methods.cpd.config is a CPDConfig, which a config does not set",
+            r"methods.cpd.config must be a table \(\[methods.cpd.config\]\) of w, beta",
         ),
         ({"tps-rpm": 3}, r"\[methods.tps-rpm\] must be a table"),
     ],
@@ -71,3 +71,24 @@ def test_a_method_s_own_check_names_the_table():
         parse_config(
             {"run": {"methods": ["tsm-rpm"]}, "methods": {"tsm-rpm": {"variant": "polar"}}}
         )
+
+
+def test_a_method_s_settings_dataclass_is_a_table_of_its_own_and_sweeps():
+    from tsmrpm import CPDConfig
+
+    config = parse_config(
+        {
+            "run": {"methods": ["cpd"]},
+            "methods": {"cpd": {"config": {"beta": [2.0, 3.0], "w": 0.1}}},
+        }
+    )
+
+    assert config.sweep == (("methods.cpd.config.beta", (2.0, 3.0)),)
+    first, second = (config.trial(k * len(config.grid)).methods[0] for k in (0, 1))
+    assert first.config == CPDConfig(beta=2.0, w=0.1)
+    assert second.config == CPDConfig(beta=3.0, w=0.1)
+    again = BenchConfig.from_dict(config.to_dict())
+    assert again.fingerprint() == config.fingerprint()
+    assert again.trial(len(config.grid)).methods[0].config == second.config
+    with pytest.raises(ConfigError, match=r"unknown key 'gamma' in \[methods.cpd.config\]"):
+        parse_config({"run": {"methods": ["cpd"]}, "methods": {"cpd": {"config": {"gamma": 1}}}})

@@ -143,3 +143,23 @@ def test_the_sweep_runs_on_a_thread_pool_with_the_same_rows(smoke_run, tmp_path)
     rows = by_key(read_csv(out / "trials.csv")[1])
     assert rows == {k: v for k, v in smoke.items() if k[0] in ids}
     assert "pybullet" in sys.modules
+
+
+def test_a_method_of_version_0_2_s_protocol_is_refused_pointing_to_its_migration():
+    from dataclasses import dataclass
+
+    from tsmrpm_bench.methods import register_method
+
+    @dataclass(frozen=True)
+    class OldMethod:  # as docs/extending.md showed it in version 0.2
+        name: str = "old-method"
+
+        def registration(self, config):
+            return None
+
+        def plan(self, demonstration, observation, registration, config):
+            raise AssertionError("never planned")
+
+    with pytest.raises(TypeError, match=r"version 0.2's .*CHANGELOG.md's 0.3.0 Migration"):
+        register_method(OldMethod())
+    assert "old-method" not in METHODS.names()

@@ -137,3 +137,41 @@ def test_the_noise_study_config_crosses_199_states_with_eight_settings():
     for axis in dataclasses.fields(config.grid):  # every value of every axis is visited
         values = {getattr(config.grid.state(t), axis.name) for t in config.trials}
         assert values == set(getattr(config.grid, axis.name)), axis.name
+
+
+def test_a_list_valued_setting_takes_a_bare_list_as_its_value():
+    # Version 0.2's exhaustive starts: no pruning stage at all.
+    exhaustive = parse_config({"registration": {"start_pruning": []}})
+    one_stage = parse_config({"registration": {"start_pruning": [[0.04, 0.05]]}})
+
+    assert exhaustive.registration == RPMConfig(start_pruning=())
+    assert one_stage.registration == RPMConfig(start_pruning=((0.04, 0.05),))
+    assert exhaustive.sweep == one_stage.sweep == ()
+    assert {m.rpm for m in exhaustive.trial(0).methods} == {RPMConfig(start_pruning=())}
+
+
+def test_the_explicit_sweep_form_sweeps_a_list_valued_setting():
+    config = parse_config({"registration": {"start_pruning": {"sweep": [[], [[0.04, 0.05]]]}}})
+
+    assert config.sweep == (("registration.start_pruning", ((), ((0.04, 0.05),))),)
+    assert config.registration == RPMConfig(start_pruning=())  # the first value
+    second = config.trial(len(config.grid))
+    assert {m.rpm.start_pruning for m in second.methods} == {((0.04, 0.05),)}
+    again = BenchConfig.from_dict(config.to_dict())  # run.json's JSON turns tuples to lists
+    assert again.fingerprint() == config.fingerprint()
+    assert again.trial(len(config.grid)).setting == second.setting
+
+
+def test_the_explicit_sweep_form_is_the_bare_list_s_sweep_with_the_same_config_id():
+    bare = parse_config({"registration": {"lam0": [1.0, 0.5]}})
+    explicit = parse_config({"registration": {"lam0": {"sweep": [1.0, 0.5]}}})
+
+    assert explicit.sweep == bare.sweep
+    assert explicit.fingerprint() == bare.fingerprint()
+
+
+def test_a_sweep_that_is_no_list_is_refused_naming_the_key():
+    with pytest.raises(ConfigError, match=r"registration.lam0's sweep must be a list"):
+        parse_config({"registration": {"lam0": {"sweep": 1.0}}})
+    with pytest.raises(ConfigError, match=r"registration.start_pruning must be a list"):
+        parse_config({"registration": {"start_pruning": 0.04}})

@@ -66,6 +66,22 @@ def test_report_builds_its_table_from_the_task_scores(two_step_run, capsys):
     assert "`middle_error_m`" in (two_step_run / "README.md").read_text()
 
 
+def test_report_in_a_new_process_loads_the_run_s_plug_ins(two_step_run):
+    # A process that has not imported the plug-in: run.json's [run] plugins bring its task.
+    report = subprocess.run(
+        [sys.executable, "-m", "tsmrpm_bench.cli", "report", str(two_step_run)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+    assert report.returncode == 0, report.stderr
+    table = (two_step_run / "table1.md").read_text()
+    assert "middle error (mm), mean ± sd" in table
+    # The provenance names the config file the run was started from.
+    assert f"with config {(two_step_run.parent / 'pull.toml').resolve()}" in table
+
+
 def test_show_replays_a_plug_in_task_s_run_folder(two_step_run, capsys):
     # The run's plug-ins load before its config is read back from run.json.
     assert main(["show", str(two_step_run), "--trial", "1", "--method", "tsm-rpm"]) == 0

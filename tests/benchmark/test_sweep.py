@@ -261,6 +261,41 @@ def test_resuming_a_finished_run_runs_nothing(smoke_run, tmp_path, capsys):
     assert info["statuses"] == {"ok": SMOKE_STATES * len(METHODS)}
 
 
+def test_resuming_a_few_of_the_trials_keeps_every_row_of_the_folder(smoke_run, tmp_path, capsys):
+    out = copy_of(smoke_run, tmp_path)
+    trials_before = (out / "trials.csv").read_bytes()
+    _, rows = read_csv(out / "trials.csv")
+    two = sorted({int(row["trial_id"]) for row in rows})[:2]
+
+    code = main(["run", "--config", str(SMOKE), "--out", str(out), "--resume",
+                 "--trials", ",".join(map(str, two))])  # fmt: skip
+
+    assert code == 0
+    printed = capsys.readouterr().out
+    kept = SMOKE_STATES - 2
+    assert f"2 of 2 trials already done, running the other 0; {kept} more trials" in printed
+    assert (out / "trials.csv").read_bytes() == trials_before
+    assert json.loads((out / "run.json").read_text())["trials_kept_beyond_requested"] == kept
+    assert main(["report", str(out)]) == 0
+    assert f"{SMOKE_STATES} states" in (out / "report.md").read_text()
+
+
+def test_the_report_of_some_trials_says_how_many_of_the_config_s_states_it_covers(
+    smoke_run, tmp_path
+):
+    out = tmp_path / "some"
+    shutil.copytree(smoke_run[0] / "demos", out / "demos")  # the same demonstration
+    _, rows = read_csv(smoke_run[0] / "trials.csv")
+    two = sorted({int(row["trial_id"]) for row in rows})[:2]
+    run = ["run", "--config", str(SMOKE), "--out", str(out), "--trials", ",".join(map(str, two))]
+
+    assert main(run) == 0 and main(["report", str(out)]) == 0
+
+    table = " ".join((out / "table1.md").read_text().split())
+    assert f"covers 2 of the {SMOKE_STATES} states its config names" in table
+    assert f"with config smoke (config_id {load_config(SMOKE).fingerprint()})" in table
+
+
 def test_resuming_with_another_config_is_refused(smoke_run, tmp_path, capsys):
     out = copy_of(smoke_run, tmp_path)
     rows_before = (out / "rows.csv").read_bytes()
@@ -271,8 +306,9 @@ def test_resuming_with_another_config_is_refused(smoke_run, tmp_path, capsys):
     code = main(["run", "--config", str(other), "--out", str(out), "--resume"])
 
     assert code == 2
-    err = capsys.readouterr().err
+    err = " ".join(capsys.readouterr().err.split())
     assert "another config" in err
+    assert f"run.json: {SMOKE.resolve()}" in err and "differing in seed" in err
     assert "Traceback" not in err
     assert (out / "rows.csv").read_bytes() == rows_before
 
