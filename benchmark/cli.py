@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tsmrpm_bench.errors import UserError
 
 import tsmrpm
 
@@ -234,7 +235,10 @@ def _show(args: argparse.Namespace) -> int:
         config, run_demos = run_of(args.run)
     else:
         config, run_demos = _load_config(args.config or DEFAULT_CONFIG), None
-    config.trial(args.trial)
+    if not 0 <= args.trial < config.trial_count():
+        raise UsageError(
+            f"--trial must name a trial_id in 0..{config.trial_count() - 1}, got {args.trial}"
+        )
     for method in methods:
         METHODS.get(method)
     if args.gui and (reason := gui_unavailable()):
@@ -654,8 +658,9 @@ def _import_pybullet_quietly() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run a command; every expected failure is one line on stderr and exit status 2, an
-    interruption exit status 130 (SIGINT) or 143 (SIGTERM)."""
+    """Run a command; every expected failure (a `UserError`) is one line on stderr and exit
+    status 2, an interruption exit status 130 (SIGINT) or 143 (SIGTERM), and anything else
+    its traceback, as a bug, with exit status 1."""
     args = build_parser().parse_args(argv)
     _import_pybullet_quietly()
     on_term = _raise_on_sigterm()
@@ -684,26 +689,31 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    except EXPECTED_ERRORS as error:
+    except UserError as error:
         print(f"tsmrpm-bench: error: {error or type(error).__name__}", file=sys.stderr)
         return 2
+    except Exception:  # noqa: BLE001 - not swallowed: its traceback, as a bug
+        import traceback
+
+        traceback.print_exc()
+        print(
+            "tsmrpm-bench: this is a bug in tsmrpm-bench, not a mistake of yours: please report "
+            f"it with the command and the traceback above (version {tsmrpm.__version__})",
+            file=sys.stderr,
+        )
+        return 1
     finally:
         if on_term is not None:
             signal.signal(signal.SIGTERM, on_term)
 
 
-class UsageError(ValueError):
+class UsageError(UserError, ValueError):
     """Options that cannot be used together, or a value an option cannot take."""
 
 
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread so that a run stops as on Ctrl-C: in order, with
     its run.json saying so."""
-
-
-# What a command may fail with that is the user's or the machine's, not a bug: a config, a
-# folder, a file or a cluster that cannot be used (the project's errors subclass these).
-EXPECTED_ERRORS = (ValueError, RuntimeError, OSError)
 
 
 # The optional dependencies the commands import, by the extra that installs them.

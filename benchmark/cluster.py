@@ -22,6 +22,8 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from importlib import metadata
 
+from tsmrpm_bench.errors import UserError
+
 INSTALL_HINT = (
     "--executor dask needs Dask's distributed scheduler, which is not installed: "
     "pip install 'tsmrpm[bench,dask]' (or pip install 'dask[distributed]')"
@@ -30,7 +32,7 @@ INSTALL_HINT = (
 _PINNED = ("tsmrpm", "numpy", "scipy", "pybullet")
 
 
-class ClusterError(RuntimeError):
+class ClusterError(UserError, RuntimeError):
     """The Dask cluster cannot run the sweep: not installed, not reachable, no workers, or
     workers whose packages differ from this process's."""
 

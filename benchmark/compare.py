@@ -30,6 +30,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from scipy import stats
+from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.records import TIMING_COLUMNS
 from tsmrpm_bench.run_folder import FolderError, RowsError, read_json, read_rows
 
@@ -43,7 +44,7 @@ FIGURES = (
 RATES = ("overstretched", "severed")  # booleans: compared by their paired difference only
 
 
-class CompareError(ValueError):
+class CompareError(UserError, ValueError):
     """A run folder that cannot be compared."""
 
 

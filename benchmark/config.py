@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 from tsmrpm_bench.camera import CameraObservation
+from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.grid import StateGrid
 from tsmrpm_bench.methods import METHODS
 from tsmrpm_bench.plugins import PluginError, load_plugins
@@ -49,7 +50,7 @@ from tsmrpm_bench.tasks import TASKS
 from tsmrpm import RPMConfig
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError, ValueError):
     """A config that cannot be used; the message names the file and the key."""
 
 

@@ -205,7 +205,7 @@ def traced(observation: Observation) -> np.ndarray:
 
 def method_label(method: str) -> str:
     """The label of the registered method `method` (its name where none is registered)."""
-    if method not in METHODS.names():  # names() loads the entry points' methods first
+    if method not in METHODS.names():  # names() loads the built-ins and entry points first
         return method
     return getattr(METHODS.get(method), "label", method)
 

@@ -1,7 +1,9 @@
 """Registries of the benchmark's methods and tasks, and the plug-ins that add to them.
 
-Built-ins and plug-ins are found the same way, by name. A plug-in is a module that registers
-its objects when imported (``register_method(MyMethod())``); it is found through
+Built-ins and plug-ins are found the same way, by name. The built-ins are the modules of
+`BUILT_INS`, imported on a registry's first lookup, with no install metadata. A plug-in is a
+module that registers its objects when imported (``register_method(MyMethod())``); it is
+found through
 
 - the entry point groups ``tsmrpm_bench.methods`` and ``tsmrpm_bench.tasks`` of an installed
   distribution (an entry point naming a module, which registers on import, or a method or
@@ -22,22 +24,30 @@ from importlib import metadata
 from pathlib import Path
 from typing import Generic, TypeVar
 
+from tsmrpm_bench.errors import UserError
+
 ENTRY_POINT_GROUPS = {"method": "tsmrpm_bench.methods", "task": "tsmrpm_bench.tasks"}
+# The modules that register the built-ins of each kind, in the order their names are listed.
+BUILT_INS = {
+    "method": ("tsmrpm_bench.methods", "tsmrpm_bench.cpd_methods"),
+    "task": ("tsmrpm_bench.tasks", "tsmrpm_bench.loop"),
+}
 
 Item = TypeVar("Item")
 
 
-class PluginError(ValueError):
+class PluginError(UserError, ValueError):
     """A plug-in that cannot be loaded, or a name that no built-in or plug-in registers."""
 
 
 class Registry(Generic[Item]):
-    """Objects with a `name`, registered once each; lookups load the entry points first."""
+    """Objects with a `name`, registered once each; lookups load the built-ins and the entry
+    points first."""
 
     def __init__(self, kind: str):
         self.kind = kind
         self.items: dict[str, Item] = {}
-        self._entry_points_loaded = False
+        self._loaded = False
 
     def register(self, item: Item, replace: bool = False) -> Item:
         """Add `item` under `item.name`; another object of the same name is an error unless
@@ -54,7 +64,7 @@ class Registry(Generic[Item]):
 
     def get(self, name: str) -> Item:
         """The object registered as `name`; PluginError listing the names if there is none."""
-        self._load_entry_points()
+        self._load()
         if name not in self.items:
             raise PluginError(
                 f"Unknown {self.kind} {name!r}; known: {', '.join(self.names())} (a plug-in "
@@ -63,13 +73,15 @@ class Registry(Generic[Item]):
         return self.items[name]
 
     def names(self) -> list[str]:
-        self._load_entry_points()
+        self._load()
         return sorted(self.items)
 
-    def _load_entry_points(self) -> None:
-        if self._entry_points_loaded:
+    def _load(self) -> None:
+        if self._loaded:
             return
-        self._entry_points_loaded = True
+        self._loaded = True
+        for module in BUILT_INS[self.kind]:
+            importlib.import_module(module)
         for entry_point in metadata.entry_points(group=ENTRY_POINT_GROUPS[self.kind]):
             try:
                 loaded = entry_point.load()

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
+from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.records import Execution, Grasp, Motion, Step
 
@@ -303,7 +304,7 @@ class DemoStep:
         return self.step.motions[0].arm
 
 
-class DemonstrationError(ValueError):
+class DemonstrationError(UserError, ValueError):
     """A saved demonstration that cannot be read."""
 
 

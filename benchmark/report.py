@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 from tsmrpm_bench.camera import CameraObservation
 from tsmrpm_bench.config import BenchConfig
+from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.methods import METHODS, method_label
 from tsmrpm_bench.plugins import PluginError
 from tsmrpm_bench.records import Column, Demonstration, DemonstrationError, ObservationModel
@@ -92,7 +93,7 @@ GENERIC_NOTE = (
 )
 
 
-class ReportError(ValueError):
+class ReportError(UserError, ValueError):
     """A run folder that cannot be reported on."""
 
 

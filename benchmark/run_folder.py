@@ -34,6 +34,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.tasks import TASKS, identity, trial_columns
 
 if TYPE_CHECKING:
@@ -49,7 +50,7 @@ STATES = "states.csv"  # a dry run's list of the trials it would run
 DEMOS = "demos"  # the recorded demonstration of the task
 
 
-class FolderError(RuntimeError):
+class FolderError(UserError, RuntimeError):
     """A run folder that this run must not write: busy, of another run, or unreadable."""
 
 
@@ -168,7 +169,7 @@ TEXT_COLUMNS = ("task", "method", "status", "error", "setting", "config_id")
 _OLD_BOOLEANS = {"0": "False", "1": "True"}
 
 
-class RowsError(ValueError):
+class RowsError(UserError, ValueError):
     """A file that is not a run's trials CSV."""
 
 

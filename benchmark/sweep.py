@@ -32,6 +32,7 @@ from pathlib import Path
 from tsmrpm_bench import run_folder as folder
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import load_or_record
+from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.records import Row, Status
 from tsmrpm_bench.run_folder import DEMOS, ROWS, RUN, STATES, TRIALS, logged_rows
 from tsmrpm_bench.tasks import TASKS, columns_of, identity, trial_columns
@@ -95,7 +96,7 @@ class SweepInterrupted(KeyboardInterrupt):
         self.done, self.total, self.cause = done, total, cause
 
 
-class SweepError(RuntimeError):
+class SweepError(UserError, RuntimeError):
     """The sweep cannot go on (a file it cannot write, workers that cannot run); the finished
     states are saved."""
 

@@ -200,3 +200,21 @@ def test_the_version_citation_and_licence_agree():
     assert (REPO / "LICENSE").read_text().startswith("MIT License")
     project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
     assert project["license"] == "MIT" and project["dynamic"] == ["version"]
+
+
+@pytest.mark.parametrize(
+    "target, extras", [("bench", "'.[bench]'"), ("test", "'.[bench,dask,gym,test,docs,dev]'")]
+)
+def test_make_installs_the_pinned_set_with_the_extras_its_job_needs(target, extras):
+    plan = subprocess.run(
+        ["make", "--dry-run", "--always-make", target],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    installs = [line for line in plan.splitlines() if "pip install" in line]
+
+    assert installs and all("--constraint constraints.txt" in line for line in installs)
+    assert [line for line in installs if " -e " in line][0].count(extras) == 1
+    assert all("--upgrade" not in line for line in installs)

@@ -1,8 +1,10 @@
-"""The CPD methods, `cpd` and `tsm-cpd`: found as a plug-in through the package's entry point,
+"""The CPD methods, `cpd` and `tsm-cpd`: built-ins of the explicit table,
 planned without the simulation, and one short run through the CLI and the report."""
 
 import dataclasses
 import shutil
+import subprocess
+import sys
 from importlib import metadata
 
 import numpy as np
@@ -33,18 +35,23 @@ def _demonstrated_yaws(demo: Demonstration) -> np.ndarray:
     return np.unwrap(np.arctan2(demo.tcp_rotations[:, 1, 0], demo.tcp_rotations[:, 0, 0]))
 
 
-def test_both_methods_are_found_through_the_entry_point_as_a_plugin():
-    (entry_point,) = [
-        ep
-        for ep in metadata.entry_points(group="tsmrpm_bench.methods")
-        if ep.value == "tsmrpm_bench.cpd_methods"
-    ]
-
-    assert entry_point.dist.name == "tsmrpm"
-    assert set(CPD_METHODS) <= set(METHODS.names())
+def test_both_methods_are_built_ins_registered_without_install_metadata():
+    # An install made before any entry point was declared: a process that finds none.
+    script = (
+        "from importlib import metadata\n"
+        "metadata.entry_points = lambda **selection: ()\n"
+        "from tsmrpm_bench.methods import METHODS\n"
+        "from tsmrpm_bench.tasks import TASKS\n"
+        "print(sorted(METHODS.names()), TASKS.get('loop').name)\n"
+    )
+    found = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert found.returncode == 0, found.stderr
+    assert all(f"'{name}'" in found.stdout for name in CPD_METHODS) and " loop" in found.stdout
+    assert not [ep for ep in metadata.entry_points(group="tsmrpm_bench.methods")
+                if ep.dist.name == "tsmrpm"]  # fmt: skip
     for name in CPD_METHODS:
         method = METHODS.get(name)
-        assert type(method).__module__ == "tsmrpm_bench.cpd_methods"  # not a built-in
+        assert type(method).__module__ == "tsmrpm_bench.cpd_methods"
         assert method.config == CPDConfig()
 
 

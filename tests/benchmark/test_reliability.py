@@ -459,3 +459,20 @@ def test_a_run_json_of_another_trials_subset_resumes_as_the_rows_do(smoke_run, t
 
     assert main(["run", "--config", subset, "--out", str(out), "--resume"]) == 0
     assert "2 of 2 trials already done" in capsys.readouterr().out
+
+
+def test_a_bug_keeps_its_traceback_and_says_it_is_a_bug(monkeypatch, capsys):
+    # A ValueError the harness did not raise on purpose (here: from inside a report) is no
+    # user's mistake: it is not turned into a one-line "error".
+    import tsmrpm_bench.report as report
+
+    def broken(out, partial=False):
+        raise ValueError("an internal inconsistency")
+
+    monkeypatch.setattr(report, "write_report", broken)
+    code = main(["report", "."])
+
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "Traceback" in err and "ValueError: an internal inconsistency" in err
+    assert "this is a bug in tsmrpm-bench" in err
