@@ -11,8 +11,9 @@ or removed, not counted as a difference. With `rtol` > 0, numeric cells within t
 tolerance of each other count as equal (e.g. 1e-9 for a change that only reorders floating
 point sums); the largest relative difference of each column is reported either way. The
 figures are paired over the trials both runs have: per method the mean difference (B - A) of
-registration time, distortion (trials ok in both), overstretch and severing, with a 95%
-interval (normal approximation, 1.96 standard errors), and for the continuous figures the
+registration time and of every score the rows' task declares a summary of (a "spread" over
+the trials ok in both, a "rate" over all; the paper's task: distortion, overstretch,
+severing), with a 95% interval (normal approximation, 1.96 standard errors), and for the continuous figures the
 p-value of a two-sample Kolmogorov-Smirnov test of their distributions in A and in B. A change
 meant to move rows without moving results (a cheaper contact model, say) is judged by the
 latter: chaotic trials (a rope pulled until it severs) differ trial by trial for any nudge,
@@ -31,17 +32,14 @@ from pathlib import Path
 
 from scipy import stats
 from tsmrpm_bench.errors import UserError
+from tsmrpm_bench.plugins import PluginError, load_plugins
 from tsmrpm_bench.records import TIMING_COLUMNS
-from tsmrpm_bench.run_folder import FolderError, RowsError, read_json, read_rows
+from tsmrpm_bench.run_folder import RUN, FolderError, RowsError, read_json, read_rows
+from tsmrpm_bench.tasks import TASKS
 
-FIGURES = (
-    ("registration_s", "registration (ms)", 1e3),
-    ("distortion_m2", "distortion (1e-5 m^2)", 1e5),
-    ("paper_distortion_m2", "paper's distortion (1e-5 m^2)", 1e5),
-    ("overstretched", "overstretched (%)", 1e2),
-    ("severed", "severed (%)", 1e2),
-)
-RATES = ("overstretched", "severed")  # booleans: compared by their paired difference only
+# A figure compared per method: (column, label, scale, summary), "spread" or "rate" as the
+# column declares it (`records.Column.summary`). The registration time is every task's.
+REGISTRATION_FIGURE = ("registration_s", "registration (ms)", 1e3, "spread")
 
 
 class CompareError(UserError, ValueError):
@@ -134,11 +132,11 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
     for method in sorted({method for _, method in common}):
         keys = [key for key in common if key[1] == method]
         figures[method] = {}
-        for column, label, scale in FIGURES:
+        for column, label, scale, kind in _figures(Path(run_a), rows_a):
             pairs = [(rows_a[k], rows_b[k]) for k in keys]
             if column not in columns_a or column not in columns_b:
                 continue
-            if column.endswith("distortion_m2"):
+            if kind == "spread" and column != REGISTRATION_FIGURE[0]:  # over trials ok in both
                 pairs = [(a, b) for a, b in pairs if a["status"] == b["status"] == "ok"]
             values = [
                 (scale * _value(a[column]), scale * _value(b[column]))
@@ -146,7 +144,7 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
                 if _number(a.get(column)) and _number(b.get(column))
             ]
             difference = _paired([b - a for a, b in values])
-            if column not in RATES and len(values) > 1:
+            if kind == "spread" and len(values) > 1:  # a rate: by its paired difference only
                 a_values, b_values = zip(*values, strict=True)
                 ks_pvalue = _ks_pvalue(a_values, b_values)
                 difference = replace(difference, ks_pvalue=ks_pvalue)
@@ -163,6 +161,28 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
         config_ids=(_ids(rows_a), _ids(rows_b)),
         cpus=(_cpu(Path(run_a)), _cpu(Path(run_b))),
     )
+
+
+def _figures(run: Path, rows: dict) -> tuple[tuple[str, str, float, str], ...]:
+    """The figures compared: the registration time, then every score the rows' task declares
+    a summary of, a "spread" in the unit its table shows and a "rate" in %. Only the
+    registration time where the task is not known here (a plug-in of the run that cannot be
+    loaded, or rows without their run.json)."""
+    task_name = next(iter(rows.values()), {}).get("task")
+    try:
+        info = read_json((run if run.is_dir() else run.parent) / RUN)
+        load_plugins(tuple((info.get("config") or {}).get("plugins", ())))
+        task = TASKS.get(str(task_name))
+    except (FolderError, PluginError):
+        return (REGISTRATION_FIGURE,)
+    scores = [
+        (c.name, f"{c.heading} ({c.unit})" if c.unit else c.heading, c.scale, c.summary)
+        if c.summary == "spread"
+        else (c.name, f"{c.heading} (%)", 1e2, c.summary)
+        for c in task.scores
+        if c.summary
+    ]
+    return (REGISTRATION_FIGURE, *scores)
 
 
 def _cpu(path: Path) -> str:
@@ -217,7 +237,7 @@ def summary(comparison: Comparison, run_a: Path, run_b: Path, listed: int = 20) 
         if columns:
             lines.append(f"columns {name} (not compared): {', '.join(columns)}")
     lines.append(
-        "Table I figures, B - A (mean over paired trials, 95% interval; KS: p of the "
+        "The task's scores, B - A (mean over paired trials, 95% interval; KS: p of the "
         "two-sample Kolmogorov-Smirnov test of the distributions):"
     )
     for method, figures in comparison.figures.items():

@@ -883,6 +883,8 @@ def write_report(out: Path, partial: bool = False) -> list[Path]:
 def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
     from tsmrpm_bench import figures as plots
 
+    replays = _replay_figures()
+
     task = _task(str(trials["task"].iloc[0]))
     rope_length_m = (config.simulation.rope if config else RopeConfig()).length_m
     conditions = run_conditions(config, trials)
@@ -907,29 +909,30 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
         shown = plots.task_trial(trials, rates[0]) if rates else None
         if not rates:
             notes.append(f"The task {task.name} has no rate to show a trial by.")
-        elif blocked := _unreplayable(config, demo, shown, trials):
+        elif blocked := _unreplayable(config, demo, shown, trials, replays, ("steps.png",)):
             notes.append(blocked)
         else:
-            assert shown is not None  # _unreplayable says why not otherwise
+            assert shown is not None and replays is not None  # else _unreplayable says why
             methods = list(dict.fromkeys(trials["method"]))
             drawn.append(
-                plots.steps_figure(
+                replays.steps_figure(
                     shown.trial_id, methods, config, demo, figures / "steps.png", shown.why
                 )
             )
     else:
         drawn = plots.row_figures(trials, rope_length_m, figures, conditions.shared_registration)
         showcase = plots.showcase(trials)
-        if blocked := _unreplayable(config, demo, showcase, trials):
+        files = SHOWCASE_FILES + (CAMERA_FILES if "camera" in trials else ())
+        if blocked := _unreplayable(config, demo, showcase, trials, replays, files):
             notes.append(blocked)
         else:
-            assert showcase is not None  # _unreplayable says why not otherwise
+            assert showcase is not None and replays is not None  # else _unreplayable says why
             methods = list(dict.fromkeys(trials["method"]))
-            drawn += plots.trial_figures(
+            drawn += replays.trial_figures(
                 showcase.trial_id, methods, config, demo, figures, showcase.why
             )
             if isinstance(config.observation, CameraObservation):
-                drawn += plots.camera_trial(trials, config, demo, figures)
+                drawn += replays.camera_trial(trials, config, demo, figures)
     report = ["# Benchmark report" + (" (partial)" if partial else ""), ""]
     report += [f"- {line}" for line in summary_lines(trials, task)] + [""]
     report += ["## Table I", "", markdown]
@@ -945,9 +948,31 @@ def _write_all(out, scratch, trials, info, config, demo, partial) -> list[str]:
     return [*names, "figures", "report.md", "README.md"]
 
 
-def _unreplayable(config, demo, shown, trials: pd.DataFrame) -> str:
-    """Why no trial can be replayed for the report's figures (the note it writes instead), or
-    "" where `shown` can be, with the run's config and demonstration."""
+# The files of the figures that replay a trial (`replay_figures`), named where they are left out.
+SHOWCASE_FILES = ("trial.png", "tangent_graphs.png", "final_shapes.png")
+CAMERA_FILES = ("camera_trial.png",)
+
+
+def _replay_figures():
+    """The module of the figures that replay a trial; None where the simulator (PyBullet) is
+    not installed, so that the report still writes its tables and the rows' figures."""
+    try:
+        from tsmrpm_bench import replay_figures
+    except ImportError as error:
+        if (getattr(error, "name", None) or "").split(".")[0] != "pybullet":
+            raise
+        return None
+    return replay_figures
+
+
+def _unreplayable(config, demo, shown, trials: pd.DataFrame, replays, files) -> str:
+    """Why no trial can be replayed for the report's figures `files` (the note it writes
+    instead), or "" where `shown` can be, with the run's config and demonstration."""
+    if replays is None:
+        return (
+            f"The figures that replay a trial ({', '.join(files)}) are left out: they need "
+            "PyBullet, which is not installed here (`pip install 'tsmrpm[bench]'`)."
+        )
     if config is None or demo is None:
         return "The trial figures need the run's run.json and demos/; this folder lacks them."
     if shown is None:

@@ -317,3 +317,30 @@ def test_the_trial_figure_has_no_wide_empty_margin(custom_report):
     assert longest < 0.1 * len(pixels)
     columns = (pixels > 250).all(axis=0)
     assert columns[: int(0.05 * len(columns))].sum() < 0.02 * len(columns)
+
+
+def test_the_report_writes_its_tables_and_row_figures_without_pybullet(smoke_run, tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    shutil.copytree(smoke_run[0], out)
+    script = (
+        "import sys\n"
+        "sys.modules['pybullet'] = None  # as where it is not installed: importing it fails\n"
+        "from tsmrpm_bench.cli import main\n"
+        f"code = main(['report', {str(out)!r}])\n"
+        "assert 'pybullet' not in {m.split('.')[0] for m in sys.modules if sys.modules[m]}\n"
+        "raise SystemExit(code)\n"
+    )
+    report = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+
+    assert report.returncode == 0, report.stderr
+    figures = {path.name for path in (out / "figures").iterdir()}
+    assert figures == {"by_parameter.png", "distributions.png", "gripper_distance.png"}
+    assert not figures & {"trial.png", "tangent_graphs.png", "final_shapes.png"}
+    text = " ".join((out / "report.md").read_text().split())
+    assert (
+        "(trial.png, tangent_graphs.png, final_shapes.png) are left out: they need PyBullet" in text
+    )
+    assert (out / "table1.md").is_file() and (out / "table1.csv").is_file()

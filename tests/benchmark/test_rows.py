@@ -89,9 +89,9 @@ def test_compare_tests_the_distributions_of_the_continuous_figures(smoke_run, tm
     moved = compare_runs(smoke_run[0], tmp_path / "moved").figures
 
     for method in same:
-        assert same[method]["distortion (1e-5 m^2)"].ks_pvalue == 1.0
-        assert moved[method]["distortion (1e-5 m^2)"].ks_pvalue < 1e-3
-        assert moved[method]["paper's distortion (1e-5 m^2)"].ks_pvalue == 1.0
+        assert same[method]["distortion (1e-5 m²)"].ks_pvalue == 1.0
+        assert moved[method]["distortion (1e-5 m²)"].ks_pvalue < 1e-3
+        assert moved[method]["paper's measure (1e-5 m²)"].ks_pvalue == 1.0
         assert moved[method]["overstretched (%)"].ks_pvalue is None  # a rate: paired only
 
 
@@ -136,4 +136,4 @@ def test_compare_of_small_runs_prints_no_scipy_warning(smoke_run, tmp_path):
         figures = compare_runs(tmp_path / "a", tmp_path / "b").figures
 
     for method in figures:
-        assert 0.0 < figures[method]["distortion (1e-5 m^2)"].ks_pvalue <= 1.0
+        assert 0.0 < figures[method]["distortion (1e-5 m²)"].ks_pvalue <= 1.0

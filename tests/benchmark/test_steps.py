@@ -90,7 +90,9 @@ def test_show_replays_a_plug_in_task_s_run_folder(two_step_run, capsys):
 
 def test_compare_and_show_take_it(two_step_run, config_file, tmp_path, capsys):
     assert main(["compare", str(two_step_run), str(two_step_run)]) == 0
-    assert "rows identical" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "rows identical" in printed
+    assert "middle error (mm) +0 ± 0 (n=3" in printed  # the task's own score, compared
 
     png = tmp_path / "trial.png"
     code = main(
