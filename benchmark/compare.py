@@ -13,8 +13,8 @@ point sums); the largest relative difference of each column is reported either w
 figures are paired over the trials both runs have: per method the mean difference (B - A) of
 registration time and of every score the rows' task declares a summary of (a "spread" over
 the trials ok in both, a "rate" over all; the paper's task: distortion, overstretch,
-severing), with a 95% interval (normal approximation, 1.96 standard errors), and for the continuous figures the
-p-value of a two-sample Kolmogorov-Smirnov test of their distributions in A and in B. A change
+severing), with a 95% interval (normal approximation, 1.96 standard errors), and for the
+continuous figures the p-value of a two-sample Kolmogorov-Smirnov test of their distributions in A and in B. A change
 meant to move rows without moving results (a cheaper contact model, say) is judged by the
 latter: chaotic trials (a rope pulled until it severs) differ trial by trial for any nudge,
 while their distribution should not. Where the run.json beside each run's rows records a
@@ -163,12 +163,15 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
     )
 
 
-def _figures(run: Path, rows: dict) -> tuple[tuple[str, str, float, str], ...]:
+def _figures(
+    run: Path, rows: dict[tuple[int, str], dict[str, str]]
+) -> tuple[tuple[str, str, float, str], ...]:
     """The figures compared: the registration time, then every score the rows' task declares
     a summary of, a "spread" in the unit its table shows and a "rate" in %. Only the
     registration time where the task is not known here (a plug-in of the run that cannot be
     loaded, or rows without their run.json)."""
-    task_name = next(iter(rows.values()), {}).get("task")
+    first: dict[str, str] = next(iter(rows.values()), {})
+    task_name = first.get("task")
     try:
         info = read_json((run if run.is_dir() else run.parent) / RUN)
         load_plugins(tuple((info.get("config") or {}).get("plugins", ())))
