@@ -14,8 +14,9 @@ figures are paired over the trials both runs have: per method the mean differenc
 registration time and of every score the rows' task declares a summary of (a "spread" over
 the trials ok in both, a "rate" over all; the paper's task: distortion, overstretch,
 severing), with a 95% interval (normal approximation, 1.96 standard errors), and for the
-continuous figures the p-value of a two-sample Kolmogorov-Smirnov test of their distributions in A and in B. A change
-meant to move rows without moving results (a cheaper contact model, say) is judged by the
+continuous figures the p-value of a two-sample Kolmogorov-Smirnov test of their
+distributions in A and in B. A change meant to move rows without moving results (a cheaper
+contact model, say) is judged by the
 latter: chaotic trials (a rope pulled until it severs) differ trial by trial for any nudge,
 while their distribution should not. Where the run.json beside each run's rows records a
 different CPU (`machine.cpu`, what the registration was compiled for), the summary says so:
