@@ -102,7 +102,7 @@ def _load_config(name_or_path: str):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from tsmrpm_bench import run_folder
+    from tsmrpm_bench.run_folder import RunFolder
     from tsmrpm_bench.sweep import write_states
 
     config = _load_config(args.config)
@@ -113,7 +113,7 @@ def _run(args: argparse.Namespace) -> int:
         raise UsageError("--scheduler needs --executor dask")
     methods = len(config.methods)
     if args.dry_run:
-        with run_folder.hold(args.out):  # not while a run writes the folder
+        with RunFolder(args.out).hold():  # not while a run writes the folder
             path = write_states(config, ids, args.out)
         print(f"{_counts(config, ids)} = {len(ids) * methods} rows; wrote {path}")
         return 0

@@ -35,7 +35,7 @@ from scipy import stats
 from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.plugins import PluginError, load_plugins
 from tsmrpm_bench.records import TIMING_COLUMNS
-from tsmrpm_bench.run_folder import RUN, FolderError, RowsError, read_json, read_rows
+from tsmrpm_bench.run_folder import FolderError, RowsError, RunFolder, read_rows
 from tsmrpm_bench.tasks import TASKS
 
 # A figure compared per method: (column, label, scale, summary), "spread" or "rate" as the
@@ -174,7 +174,7 @@ def _figures(
     first: dict[str, str] = next(iter(rows.values()), {})
     task_name = first.get("task")
     try:
-        info = read_json((run if run.is_dir() else run.parent) / RUN)
+        info = RunFolder(run if run.is_dir() else run.parent).info()
         load_plugins(tuple((info.get("config") or {}).get("plugins", ())))
         task = TASKS.get(str(task_name))
     except (FolderError, PluginError):
@@ -192,7 +192,7 @@ def _figures(
 def _cpu(path: Path) -> str:
     """The CPU recorded in the run.json beside a run's rows ("" if none is, or it is unread)."""
     with suppress(FolderError):
-        machine = read_json((path if path.is_dir() else path.parent) / "run.json").get("machine")
+        machine = RunFolder(path if path.is_dir() else path.parent).info().get("machine")
         if isinstance(machine, dict):
             return str(machine.get("cpu", ""))
     return ""

@@ -11,7 +11,8 @@ import json
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
 
-from tsmrpm_bench.records import Demonstration, DemoStep
+from tsmrpm_bench.records import Demonstration, DemonstrationError, DemoStep
+from tsmrpm_bench.run_folder import demonstration_file
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.execute import Run
 from tsmrpm_bench.sim.scene import Scene
@@ -56,7 +57,7 @@ def record(task_name: str, frames: int, scene: Scene) -> Demonstration:
 def load_or_record(folder: Path, task: str, frames: int, config: SimConfig) -> Demonstration:
     """The demonstration saved in `folder` (OUT/demos) if it was recorded with these settings;
     recorded and saved otherwise. A saved one with other settings is an error."""
-    path = Path(folder) / f"{task}.npz"
+    path = demonstration_file(folder, task)
     owner = TASKS.get(task)
     task_settings = asdict(owner) if is_dataclass(owner) else repr(owner)
     settings = {"task": task, "task_settings": task_settings, "frames": frames}
@@ -65,7 +66,7 @@ def load_or_record(folder: Path, task: str, frames: int, config: SimConfig) -> D
     if path.exists():
         demo, saved = Demonstration.load(path)
         if saved != settings:
-            raise ValueError(
+            raise DemonstrationError(
                 f"{path} was recorded with other settings than this run's; use another "
                 "output folder or delete it."
             )

@@ -29,17 +29,7 @@ from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.methods import METHODS, method_label
 from tsmrpm_bench.plugins import PluginError
 from tsmrpm_bench.records import Column, Demonstration, DemonstrationError, ObservationModel
-from tsmrpm_bench.run_folder import (
-    DEMOS,
-    ROWS,
-    RUN,
-    TRIALS,
-    FolderError,
-    RowsError,
-    git_commit,
-    read_json,
-    trials_frame,
-)
+from tsmrpm_bench.run_folder import FolderError, RowsError, RunFolder, git_commit
 from tsmrpm_bench.sim.config import RopeConfig
 from tsmrpm_bench.statistics import wilson_interval
 from tsmrpm_bench.tasks import PAPER_SCORES, TASKS, Task, columns_of
@@ -108,15 +98,15 @@ OPTIONAL_COLUMNS = (
 
 def load_trials(out: Path, partial: bool = False) -> pd.DataFrame:
     """The run's rows in the current format; with `partial`, those of rows.csv so far."""
-    out = Path(out)
-    path = out / (ROWS if partial else TRIALS)
+    run = RunFolder(out)
+    path = run.rows_file if partial else run.trials_file
     if not path.exists():
         raise ReportError(
             f"{path} does not exist: run `tsmrpm-bench run --out {out}` first (or point "
             "`report` at a folder that holds a run)."
         )
     try:
-        trials = trials_frame(path, torn_tail=partial)
+        trials = run.trials(partial)
     except RowsError as error:
         raise ReportError(str(error)) from None
     if trials.empty:
@@ -812,9 +802,9 @@ def _median_text(name: str, values: pd.Series, scale: float, spec: str, unit: st
 def unfinished_message(out: Path, info: dict) -> str:
     """What an unfinished run lacks, and the command that resumes it."""
     done = 0
-    if (out / ROWS).exists():
+    if RunFolder(out).has_rows():
         try:
-            rows = trials_frame(out / ROWS, torn_tail=True)
+            rows = RunFolder(out).trials(partial=True)
             methods = set(info.get("config", {}).get("methods", ()))
             per_state = rows.groupby("trial_id")["method"].agg(set)
             done = int(sum(methods <= found for found in per_state))
@@ -858,7 +848,7 @@ def write_report(out: Path, partial: bool = False) -> list[Path]:
     """Write every report file into `out`, all or none; returns the paths written."""
     out = Path(out)
     try:
-        info = read_json(out / RUN)
+        info = RunFolder(out).info()
     except FolderError as error:
         raise ReportError(str(error)) from None
     if info and "finished" not in info and not partial:
@@ -985,7 +975,7 @@ def _unreplayable(config, demo, shown, trials: pd.DataFrame, replays, files) -> 
 def _move_into(scratch: Path, out: Path, names: list[str]) -> list[Path]:
     written = []
     for name in names:
-        target = out / name
+        target = RunFolder(out).output(name)
         if target.is_dir():
             shutil.rmtree(target)
         (scratch / name).replace(target)
@@ -1029,15 +1019,14 @@ Folders written before the booleans and units were spelled out read the same
 def _run_config(out: Path, info: dict) -> tuple[BenchConfig | None, Demonstration | None]:
     if not info:
         return None, None
+    run = RunFolder(out)
     try:
-        config = BenchConfig.from_dict(info["config"])
+        config = run.config()
     except PluginError as error:
-        raise ReportError(
-            f"{out / 'run.json'}: the run's plug-ins cannot be loaded: {error}"
-        ) from None
-    except (TypeError, KeyError, ValueError):  # a config of an older version of the harness
+        raise ReportError(f"{run.run_file}: the run's plug-ins cannot be loaded: {error}") from None
+    except FolderError:  # a config of an older version of the harness
         return None, None
-    demo_path = out / DEMOS / f"{config.task}.npz"
+    demo_path = run.demonstration_file(config.task)
     if not demo_path.exists():
         return config, None
     try:

@@ -1,5 +1,6 @@
-"""The run folder: its file names, its lock, its metadata and provenance, and the readers of its
-rows (in every format a version of the harness wrote). Every other part goes through here.
+"""The run folder: its file names, its lock, its metadata and provenance, and the readers and
+writers of its rows (in every format a version of the harness wrote). `RunFolder` is the one
+owner of a run's files: every other part goes through it, and none names a file in it.
 
 - `hold` locks `OUT/.lock` (``flock``) for as long as a run writes the folder. The
   kernel drops the lock when the process ends, however it ends, so a killed run leaves no
@@ -29,7 +30,8 @@ import platform
 import subprocess
 import sys
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -40,6 +42,7 @@ from tsmrpm_bench.tasks import TASKS, identity, trial_columns
 if TYPE_CHECKING:
     import pandas as pd
     from tsmrpm_bench.config import BenchConfig
+    from tsmrpm_bench.records import Row
 
 # The files of a run folder.
 LOCK = ".lock"
@@ -52,6 +55,188 @@ DEMOS = "demos"  # the recorded demonstration of the task
 
 class FolderError(UserError, RuntimeError):
     """A run folder that this run must not write: busy, of another run, or unreadable."""
+
+
+def demonstration_file(demos: Path, task: str) -> Path:
+    """Where the demonstration of `task` is saved in a folder of demonstrations."""
+    return Path(demos) / f"{task}.npz"
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    """One run's folder and its files: the rows as trials finish (`rows.csv`), every row
+    sorted (`trials.csv`), a dry run's list (`states.csv`), the metadata (`run.json`), the
+    recorded demonstrations (`demos/`) and the report's outputs. It locks the folder while a
+    run writes it, and recognises another config's rows by their fingerprint."""
+
+    path: Path
+
+    def __post_init__(self):
+        object.__setattr__(self, "path", Path(self.path))
+
+    @property
+    def rows_file(self) -> Path:
+        return self.path / ROWS
+
+    @property
+    def trials_file(self) -> Path:
+        return self.path / TRIALS
+
+    @property
+    def states_file(self) -> Path:
+        return self.path / STATES
+
+    @property
+    def run_file(self) -> Path:
+        return self.path / RUN
+
+    @property
+    def demos(self) -> Path:
+        return self.path / DEMOS
+
+    def demonstration_file(self, task: str) -> Path:
+        return demonstration_file(self.demos, task)
+
+    def output(self, name: str) -> Path:
+        """A file or folder the report writes (table1.md, figures, ...)."""
+        return self.path / name
+
+    def hold(self):
+        """Hold the folder's lock for the block (`hold`)."""
+        return hold(self.path)
+
+    def info(self) -> dict:
+        """run.json's data, {} where there is none."""
+        return read_json(self.run_file)
+
+    def write_info(self, data: dict) -> None:
+        write_json(self.run_file, data)
+
+    def logged_rows(self) -> list[dict[str, str]]:
+        """The complete rows of rows.csv (none where there is no such file)."""
+        return logged_rows(self.rows_file)
+
+    def has_rows(self) -> bool:
+        return self.rows_file.exists()
+
+    def row_log(self, columns: list[str]) -> RowLog:
+        """rows.csv, opened for appending rows of these columns."""
+        return RowLog(self.rows_file, columns)
+
+    def write_trials(self, rows: list[dict], columns: list[str]) -> list[dict]:
+        """trials.csv: `rows` sorted by (trial_id, method), one per pair; returns them."""
+        unique = {(int(r["trial_id"]), r["method"]): r for r in rows}
+        ordered = [unique[key] for key in sorted(unique)]
+        temporary = self.trials_file.with_suffix(".tmp")
+        with temporary.open("w", newline="") as file:
+            writer = csv.DictWriter(file, fieldnames=columns)
+            writer.writeheader()
+            writer.writerows(ordered)
+        temporary.replace(self.trials_file)
+        return ordered
+
+    def write_states(self, listing: bytes) -> Path:
+        self.states_file.write_bytes(listing)
+        return self.states_file
+
+    def drop_states_unless(self, listing: bytes) -> None:
+        """Remove a dry run's states.csv that lists other trials than `listing`."""
+        if self.states_file.exists() and self.states_file.read_bytes() != listing:
+            self.states_file.unlink()
+
+    def trials(self, partial: bool = False) -> pd.DataFrame:
+        """The rows as a typed DataFrame: trials.csv's, or with `partial` rows.csv's (a torn
+        last line dropped)."""
+        if partial:
+            return trials_frame(self.rows_file, torn_tail=True)
+        return trials_frame(self.trials_file)
+
+    def check_resumable(self, config: BenchConfig) -> None:
+        """FolderError unless run.json and rows.csv are `config`'s."""
+        check_resumable(self.path, config, self.info(), self.logged_rows())
+
+    def config(self) -> BenchConfig:
+        """The config run.json records, its plug-ins loaded first; FolderError where this is
+        no run's folder or its config is of a version this one cannot read, PluginError where
+        a plug-in cannot load."""
+        from tsmrpm_bench.config import BenchConfig
+        from tsmrpm_bench.plugins import PluginError
+
+        if not self.run_file.is_file():
+            raise FolderError(f"{self.path} is not a run folder: expected {self.run_file}")
+        info = self.info()
+        try:
+            return BenchConfig.from_dict(info["config"])
+        except PluginError:
+            raise
+        except (TypeError, KeyError, ValueError) as error:
+            raise FolderError(
+                f"{self.run_file}: its config cannot be read by this version ({error})"
+            ) from None
+
+
+class RowLog:
+    """The append-only `rows.csv`: one line per finished row, flushed and fsynced."""
+
+    def __init__(self, path: Path, columns: list[str]):
+        self.path = path
+        header = _header(path)
+        if header and header != columns:
+            raise FolderError(
+                f"{path} holds rows of another row format (its columns differ from this "
+                "version's); resume it with the version that wrote it, or choose another "
+                "output folder"
+            )
+        with writing(path):
+            if path.exists():
+                _drop_torn_tail(path)
+            fresh = not path.exists() or path.stat().st_size == 0
+            self.file = path.open("a", newline="")
+            self.writer = csv.DictWriter(self.file, fieldnames=columns)
+            if fresh:
+                self.writer.writeheader()
+                self.file.flush()
+
+    def append(self, rows: list[Row]) -> None:
+        with writing(self.path):
+            self.writer.writerows(row.as_dict() for row in rows)
+            self.file.flush()
+            os.fsync(self.file.fileno())
+
+    def close(self) -> None:
+        with suppress(OSError):  # what a full disk refused is lost with the states in flight
+            self.file.close()
+
+
+class WriteError(UserError, RuntimeError):
+    """A file of the folder that cannot be written (a full disk, a file-size limit)."""
+
+
+@contextmanager
+def writing(path: Path) -> Iterator[None]:
+    """Turn a failed write of `path` into a WriteError saying the finished states are saved."""
+    try:
+        yield
+    except OSError as error:
+        raise WriteError(
+            f"cannot write {path}: {error.strerror or error}; the finished states are saved: "
+            "make room (or raise the limit) and run again with --resume"
+        ) from None
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """Cut a last line that a kill left half written (in place: the rows before it stay)."""
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        os.truncate(path, data.rfind(b"\n") + 1)
+
+
+def _header(path: Path) -> list[str]:
+    """The column names of a CSV's first line; [] for a missing or empty file."""
+    if not path.exists():
+        return []
+    with path.open(newline="") as file:
+        return next(csv.reader(file), [])
 
 
 def prepare(out: Path) -> None:

@@ -39,22 +39,11 @@ class Frame:
 def run_of(run: Path) -> tuple[BenchConfig, Path | None]:
     """The config a run folder's run.json records, and its demonstrations' folder (None where
     it has none); a clear error where `run` is not a run's folder or its config cannot load."""
-    from tsmrpm_bench.plugins import PluginError
-    from tsmrpm_bench.run_folder import DEMOS, RUN, FolderError, read_json
+    from tsmrpm_bench.run_folder import RunFolder
 
-    if not (Path(run) / RUN).is_file():
-        raise FolderError(f"{run} is not a run folder: expected {Path(run) / RUN}")
-    info = read_json(Path(run) / RUN)
-    try:
-        config = BenchConfig.from_dict(info["config"])  # its plug-ins loaded first
-    except PluginError:
-        raise
-    except (TypeError, KeyError, ValueError) as error:
-        raise FolderError(
-            f"{Path(run) / RUN}: its config cannot be read by this version ({error})"
-        ) from None
-    demos = Path(run) / DEMOS
-    return config, demos if (demos / f"{config.task}.npz").exists() else None
+    folder = RunFolder(run)
+    config = folder.config()
+    return config, folder.demos if folder.demonstration_file(config.task).exists() else None
 
 
 def gui_unavailable() -> str | None:

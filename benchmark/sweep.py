@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import io
 import multiprocessing
-import os
 import signal
 import threading
 import time
@@ -29,12 +28,11 @@ from contextlib import contextmanager, suppress
 from datetime import UTC, datetime
 from pathlib import Path
 
-from tsmrpm_bench import run_folder as folder
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import load_or_record
 from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.records import Row, Status
-from tsmrpm_bench.run_folder import DEMOS, ROWS, RUN, STATES, TRIALS, logged_rows
+from tsmrpm_bench.run_folder import FolderError, RowLog, RunFolder, environment, writing
 from tsmrpm_bench.tasks import TASKS, columns_of, identity, trial_columns
 from tsmrpm_bench.trial import TrialRunner
 from tsmrpm_bench.workers import exit_with_parent
@@ -61,11 +59,10 @@ def write_states(config: BenchConfig, trial_ids: Iterable[int], out: Path) -> Pa
     """`OUT/states.csv`: trial_id, the state's columns and the settings of every trial.
 
     FolderError where OUT holds another config's run: a folder holds one config's files."""
-    out.mkdir(parents=True, exist_ok=True)
-    folder.check_resumable(out, config, folder.read_json(out / RUN), logged_rows(out / ROWS))
-    path = out / STATES
-    path.write_bytes(_states_listing(config, trial_ids))
-    return path
+    run = RunFolder(out)
+    run.path.mkdir(parents=True, exist_ok=True)
+    run.check_resumable(config)
+    return run.write_states(_states_listing(config, trial_ids))
 
 
 def _states_listing(config: BenchConfig, trial_ids: Iterable[int]) -> bytes:
@@ -77,14 +74,6 @@ def _states_listing(config: BenchConfig, trial_ids: Iterable[int]) -> bytes:
         cells = identity(config.trial(trial_id))
         writer.writerow([cells[column] for column in columns])
     return text.getvalue().encode()
-
-
-def _drop_stale_states(out: Path, config: BenchConfig, trial_ids: list[int]) -> None:
-    """Remove a dry run's `states.csv` that lists other trials than this run's (another
-    config's, or another subset): it would stand beside rows it does not describe."""
-    path = out / STATES
-    if path.exists() and path.read_bytes() != _states_listing(config, trial_ids):
-        path.unlink()
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -99,51 +88,6 @@ class SweepInterrupted(KeyboardInterrupt):
 class SweepError(UserError, RuntimeError):
     """The sweep cannot go on (a file it cannot write, workers that cannot run); the finished
     states are saved."""
-
-
-@contextmanager
-def _writing(path: Path) -> Iterator[None]:
-    """Turn a failed write of `path` (a full disk, a file-size limit) into a SweepError."""
-    try:
-        yield
-    except OSError as error:
-        raise SweepError(
-            f"cannot write {path}: {error.strerror or error}; the finished states are saved: "
-            "make room (or raise the limit) and run again with --resume"
-        ) from None
-
-
-class RowLog:
-    """The append-only `rows.csv`: one line per finished row, flushed and fsynced."""
-
-    def __init__(self, path: Path, columns: list[str]):
-        self.path = path
-        header = _header(path)
-        if header and header != columns:
-            raise folder.FolderError(
-                f"{path} holds rows of another row format (its columns differ from this "
-                "version's); resume it with the version that wrote it, or choose another "
-                "output folder"
-            )
-        with _writing(path):
-            if path.exists():
-                _drop_torn_tail(path)
-            fresh = not path.exists() or path.stat().st_size == 0
-            self.file = path.open("a", newline="")
-            self.writer = csv.DictWriter(self.file, fieldnames=columns)
-            if fresh:
-                self.writer.writeheader()
-                self.file.flush()
-
-    def append(self, rows: list[Row]) -> None:
-        with _writing(self.path):
-            self.writer.writerows(row.as_dict() for row in rows)
-            self.file.flush()
-            os.fsync(self.file.fileno())
-
-    def close(self) -> None:
-        with suppress(OSError):  # what a full disk refused is lost with the states in flight
-            self.file.close()
 
 
 def run_sweep(
@@ -168,7 +112,7 @@ def run_sweep(
     recorded in run.json as "executor", `command` and `config_file` (the config's path) as
     themselves; `started(info)` is called once run.json is written,
     before the first state. The folder is locked while the run writes it
-    (`folder.hold`); resuming checks that its run.json and rows are this config's.
+    (`RunFolder.hold`); resuming checks that its run.json and rows are this config's.
 
     Raises
     ------
@@ -181,7 +125,7 @@ def run_sweep(
     SweepError
         A file cannot be written, or the workers cannot run.
     """
-    with folder.hold(out):
+    with RunFolder(out).hold():
         return _sweep(
             config, out, trial_ids, workers, resume, executor_factory, progress, worker_lost,
             on_start=started,
@@ -194,22 +138,23 @@ def _sweep(
     on_start, provenance: dict,
 ) -> dict:  # fmt: skip
     started = time.time()
-    rows_path = out / ROWS
-    if rows_path.exists() and not resume:
-        raise folder.FolderError(
-            f"{out} already holds results ({ROWS}); pass --resume to continue that run, or "
-            "choose another output folder."
+    run = RunFolder(out)
+    if run.has_rows() and not resume:
+        raise FolderError(
+            f"{out} already holds results ({run.rows_file.name}); pass --resume to continue "
+            "that run, or choose another output folder."
         )
-    previous = folder.read_json(out / RUN)
+    previous = run.info()
     if resume:
-        folder.check_resumable(out, config, previous, logged_rows(rows_path))
-    _drop_stale_states(out, config, trial_ids)
-    demo = load_or_record(out / DEMOS, config.task, config.demo_frames, config.simulation)
+        run.check_resumable(config)
+    # A dry run's states.csv of other trials would stand beside rows it does not describe.
+    run.drop_states_unless(_states_listing(config, trial_ids))
+    demo = load_or_record(run.demos, config.task, config.demo_frames, config.simulation)
     columns = [
         column.name for column in columns_of(TASKS.get(config.task), type(config.observation))
     ]
-    log = RowLog(rows_path, columns)  # first, so that a torn last line is gone before counting
-    done = _finished_states(logged_rows(rows_path), config.methods)
+    log = run.row_log(columns)  # first, so that a torn last line is gone before counting
+    done = _finished_states(run.logged_rows(), config.methods)
     todo = [t for t in trial_ids if t not in done]
     kept = len(done - set(trial_ids))  # this config's trials in the folder beyond the request
     workers = max(1, min(workers, len(todo)))  # never more workers than states to run
@@ -223,25 +168,25 @@ def _sweep(
         "first_started": previous.get("first_started", previous.get("started", _now())),
         "started": _now(),
         **{key: value for key, value in provenance.items() if value},
-        **folder.environment(),
+        **environment(),
     }
-    with _writing(out / RUN):
-        folder.write_json(out / RUN, info)
+    with writing(run.run_file):
+        run.write_info(info)
     if on_start:
         on_start(info)
     try:
         runner = TrialRunner(config, demo)
         _run_all(todo, config, runner, workers, executor_factory, worker_lost, log, progress)
     except KeyboardInterrupt as interrupt:
-        finished = len(set(trial_ids) & _finished_states(logged_rows(rows_path), config.methods))
+        finished = len(set(trial_ids) & _finished_states(run.logged_rows(), config.methods))
         info.update(interrupted=_now(), trials_done=finished, wall_s=time.time() - started)
         with suppress(OSError):
-            folder.write_json(out / RUN, info)
+            run.write_info(info)
         raise SweepInterrupted(finished, len(trial_ids), interrupt) from None
     finally:
         log.close()
-    with _writing(out / TRIALS):  # every row of the folder: all of them are this config's
-        rows = _write_trials(out / TRIALS, logged_rows(rows_path), columns)
+    with writing(run.trials_file):  # every row of the folder: all of them are this config's
+        rows = run.write_trials(run.logged_rows(), columns)
     statuses: dict[str, int] = {}
     for row in rows:
         statuses[row["status"]] = statuses.get(row["status"], 0) + 1
@@ -252,8 +197,8 @@ def _sweep(
         rows=sum(statuses.values()),
         statuses=statuses,
     )
-    with _writing(out / RUN):
-        folder.write_json(out / RUN, info)
+    with writing(run.run_file):
+        run.write_info(info)
     return info
 
 
@@ -399,34 +344,6 @@ def _finished_states(rows: list[dict], methods: tuple[str, ...]) -> set[int]:
         if not Status(status).retried:
             seen.setdefault(trial_id, set()).add(method)
     return {trial_id for trial_id, done in seen.items() if set(methods) <= done}
-
-
-def _write_trials(path: Path, rows: list[dict], columns: list[str]) -> list[dict]:
-    """Write the rows sorted by (trial_id, method), one per pair; returns them."""
-    unique = {(int(r["trial_id"]), r["method"]): r for r in rows}
-    ordered = [unique[key] for key in sorted(unique)]
-    temporary = path.with_suffix(".tmp")
-    with temporary.open("w", newline="") as file:
-        writer = csv.DictWriter(file, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(ordered)
-    temporary.replace(path)
-    return ordered
-
-
-def _drop_torn_tail(path: Path) -> None:
-    """Cut a last line that a kill left half written (in place: the rows before it stay)."""
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        os.truncate(path, data.rfind(b"\n") + 1)
-
-
-def _header(path: Path) -> list[str]:
-    """The column names of a CSV's first line; [] for a missing or empty file."""
-    if not path.exists():
-        return []
-    with path.open(newline="") as file:
-        return next(csv.reader(file), [])
 
 
 def _now() -> str:

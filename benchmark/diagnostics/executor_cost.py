@@ -24,7 +24,8 @@ from pathlib import Path
 from tsmrpm_bench import configs
 from tsmrpm_bench.config import BenchConfig, load_config
 from tsmrpm_bench.records import Row
-from tsmrpm_bench.sweep import RowLog, _run_all, pool_broke, process_pool
+from tsmrpm_bench.run_folder import RunFolder
+from tsmrpm_bench.sweep import _run_all, pool_broke, process_pool
 from tsmrpm_bench.tasks import TASKS, columns_of, identity
 
 FEW, MANY = 20, 220
@@ -58,7 +59,7 @@ def sweep_cost(config: BenchConfig, states: int, executor: str) -> tuple[float, 
         context = dask_executor(1) if executor == "dask" else nullcontext()
         with context as cluster:
             columns = [c.name for c in columns_of(TASKS.get(config.task), type(config.observation))]
-            log = RowLog(Path(folder) / "rows.csv", columns)
+            log = RunFolder(Path(folder)).row_log(columns)
             make = cluster.make if cluster else process_pool
             lost = cluster.worker_lost if cluster else pool_broke
             _run_all(list(range(states)), config, NullRunner(config), 1, make, lost, log, None)

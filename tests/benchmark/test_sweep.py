@@ -393,3 +393,23 @@ def assert_only_the_crashing_state_died(out: Path, ids, info: dict, smoke_rows: 
         else:
             assert without_timing(row) == smoke_rows[key(row)]
     assert info["statuses"] == {"ok": 4, "worker_died": 2}
+
+
+def test_no_module_but_the_run_folder_names_a_file_of_the_run_folder():
+    import re
+
+    benchmark = Path(__file__).resolve().parents[2] / "benchmark"
+    names = r'(?:"rows\.csv"|"trials\.csv"|"states\.csv"|"run\.json"|"demos"|\{task\}\.npz)'
+    path_use = re.compile(rf"/\s*{names}|{names}\s*\)|f\"\{{task\}}\.npz\"")
+    # ... nor takes its names of them (the constants ROWS, TRIALS, STATES, RUN, DEMOS).
+    constants = re.compile(r"\b(?:ROWS|TRIALS|STATES|RUN|DEMOS)\b")
+    naming = {}
+    for path in benchmark.rglob("*.py"):
+        if path.name == "run_folder.py":
+            continue
+        text = path.read_text()
+        imported = re.findall(r"from tsmrpm_bench\.run_folder import (\(.*?\)|[^\n]*)", text, re.S)
+        uses = path_use.findall(text) + [c for i in imported for c in constants.findall(i)]
+        if uses or "folder.ROWS" in text or "folder.RUN" in text:
+            naming[str(path.relative_to(benchmark))] = uses
+    assert not naming, naming
