@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-from tsmrpm_bench.records import Column, Observation, Observed
+from tsmrpm_bench.records import Column, Observation, ObservationDefaults, Observed
 
 from tsmrpm import polyline_distance, trace_rope
 
@@ -38,7 +38,7 @@ class Unobserved(RuntimeError):
 
 
 @dataclass(frozen=True)
-class CameraObservation:
+class CameraObservation(ObservationDefaults):
     """A depth camera's view of the rope (the config's ``[observation]`` with
     ``model = "camera"``).
 

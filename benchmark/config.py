@@ -42,10 +42,10 @@ from tsmrpm_bench.camera import CameraObservation
 from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.grid import StateGrid
 from tsmrpm_bench.methods import METHODS
-from tsmrpm_bench.plugins import PluginError, load_plugins
+from tsmrpm_bench.plugins import PluginError, hook, load_plugins
 from tsmrpm_bench.records import NodeObservation, Trial
 from tsmrpm_bench.sim.config import RopeConfig, SimConfig
-from tsmrpm_bench.tasks import TASKS
+from tsmrpm_bench.tasks import TASKS, RopeTask
 
 from tsmrpm import RPMConfig
 
@@ -646,8 +646,8 @@ def _observation(observation: dict, source: str) -> dict[str, Any]:
 
 
 def task_simulation(task: object) -> SimConfig:
-    """The task's own rope and layout (its `simulation`), the paper's where it has none."""
-    return getattr(task, "simulation", SimConfig())
+    """The task's own rope and layout (its `simulation`)."""
+    return hook(task, "simulation", RopeTask)
 
 
 def _simulation(table: dict, source: str, defaults: SimConfig) -> SimConfig:

@@ -35,6 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from tsmrpm_bench.methods import (
+    MethodDefaults,
     register_method,
     tangent_plan,
     traced,
@@ -61,7 +62,7 @@ class CPDRequest:
 
 
 @dataclass(frozen=True)
-class Cpd:
+class Cpd(MethodDefaults):
     """CPD trajectory transfer (Eq. 8-9 through z -> z + v(z)): the gripper poses warped by
     the registration; the grasp is the observed point nearest the first warped waypoint."""
 
@@ -93,7 +94,7 @@ class Cpd:
 
 
 @dataclass(frozen=True)
-class TsmCpd:
+class TsmCpd(MethodDefaults):
     """TSM through CPD's correspondence (Eq. 11-13): training tangents mapped onto the
     observed rope, taken as the rope of known length, the grasp a rope node by Eq. (11), the
     path integrated along the rope (Eq. 12). `tsm-rpm` with CPD in place of TPS-RPM."""

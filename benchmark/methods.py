@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
-from tsmrpm_bench.plugins import Registry
+from tsmrpm_bench.plugins import Registry, hook
 from tsmrpm_bench.records import Demonstration, DemoStep, Observation, Plan, PlannedGrasp
 from tsmrpm_bench.sim.records import Motion, root_frame
 
@@ -86,6 +86,21 @@ class Method(Protocol[RegistrationT]):
         """The plan of the demonstration's `step` for `observation`; `registration` is the
         result of the request for that step."""
 
+    @property
+    def observes_once(self) -> bool:
+        """Whether it plans every step from the first observation (else from the rope as it
+        lies before each step)."""
+
+
+class MethodDefaults:
+    """The defaults of a method's hooks: it plans each step from the rope as it lies then."""
+
+    observes_once: bool = False
+
+
+# What a method must have; the other hooks of `Method` have `MethodDefaults`' defaults.
+REQUIRED_HOOKS = ("name", "label", "registration", "plan")
+DECLARED_HOOKS = ("observes_once",)
 
 METHODS: Registry[Method[Any]] = Registry("method")
 MethodT = TypeVar("MethodT", bound=Method[Any])
@@ -95,13 +110,15 @@ RequestT = TypeVar("RequestT")
 def register_method(method: MethodT) -> MethodT:
     """Make `method` available by its name (to configs, `show` and the report)."""
     old_form = _protocol_of_0_2(method)
-    if old_form or not isinstance(method, Method):
+    if old_form or not all(hasattr(method, name) for name in REQUIRED_HOOKS):
         raise TypeError(
             "Expected a method with `name`, `label`, `registration()` and `plan(demonstration, "
             f"step, observation, registration)` returning a Plan, got {type(method)!r}"
             + (f", which {old_form}" if old_form else "")
             + "."
         )
+    for name in DECLARED_HOOKS:  # a method of 0.5 without them: a DeprecationWarning, once
+        hook(method, name, MethodDefaults)
     METHODS.register(method)
     return method
 
@@ -269,7 +286,7 @@ def tangent_plan(step: DemoStep, observation: Observation, transfer: TSMTransfer
 
 
 @dataclass(frozen=True)
-class TpsRpm:
+class TpsRpm(MethodDefaults):
     """TPS-RPM trajectory transfer (Eq. 8-9): the gripper poses warped by the registration;
     the grasp is the observed point nearest the first warped waypoint."""
 
@@ -297,7 +314,7 @@ class TpsRpm:
 
 
 @dataclass(frozen=True)
-class TsmRpm:
+class TsmRpm(MethodDefaults):
     """TSM-RPM trajectory transfer (Eq. 10-13): training tangents mapped onto the observed
     rope, the grasp by Eq. (11), the path integrated along the rope (Eq. 12).
 
@@ -354,7 +371,7 @@ class TsmRpm:
 
 
 @dataclass(frozen=True)
-class Scripted:
+class Scripted(MethodDefaults):
     """The teacher's script without transfer: each step's recorded waypoints carried rigidly
     into the test rope's root frame, grasping the node the teacher grasped. What the
     demonstration does on a test rope that no registration adapts it to: the ceiling's

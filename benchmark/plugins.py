@@ -19,6 +19,7 @@ import importlib
 import importlib.util
 import sys
 import types
+import warnings
 from collections.abc import Iterable
 from importlib import metadata
 from pathlib import Path
@@ -127,3 +128,29 @@ def _import_file(path: Path) -> None:
     except BaseException:
         del sys.modules[name]
         raise
+
+
+# (class, hook) pairs already warned of: a plug-in's missing hook is said once per process.
+_WARNED: set[tuple[type, str]] = set()
+
+
+def hook(item: object, name: str, defaults: type):
+    """`item`'s hook `name`, as its kind's protocol declares it. A plug-in written before the
+    hook was declared may lack it: it then gets the default of `defaults` (the kind's base
+    class), with a DeprecationWarning naming that base, until version 0.7 requires it."""
+    try:
+        return getattr(item, name)
+    except AttributeError:
+        pass
+    kind = item if isinstance(item, type) else type(item)
+    if (kind, name) not in _WARNED:
+        _WARNED.add((kind, name))
+        warnings.warn(
+            f"{kind.__qualname__} lacks the hook `{name}`, which version 0.6 declares: subclass "
+            f"{defaults.__module__}.{defaults.__qualname__}, or declare it; until version 0.7 "
+            "its default is used.",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+    default = getattr(defaults, name)
+    return types.MethodType(default, item) if isinstance(default, types.FunctionType) else default

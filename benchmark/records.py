@@ -161,12 +161,15 @@ class Observed:
 
 class ObservationModel(Protocol):
     """The protocol of an observation model (`NodeObservation` is the default): a
-    frozen dataclass whose fields are its settings (the config's ``[observation]``). A model
-    that sees the scene (the camera) also declares ``needs_scene = True`` and `measured`
-    columns, and takes ``scene=`` in `observe` (`trial.observe` passes it)."""
+    frozen dataclass whose fields are its settings (the config's ``[observation]``), which
+    subclasses `ObservationDefaults` for the hooks it need not set. A model that sees the
+    scene (the camera) declares ``needs_scene = True`` and takes ``scene=`` in `observe`
+    (`trial.observe` passes it); `measured` are the columns of what it measures of itself."""
 
     __dataclass_fields__: ClassVar[dict[str, Any]]
     columns: ClassVar[tuple[Column, ...]]  # its settings' columns, in every row
+    needs_scene: ClassVar[bool]
+    measured: ClassVar[tuple[Column, ...]]
 
     def observe(
         self,
@@ -178,8 +181,16 @@ class ObservationModel(Protocol):
         """Observe the rope lying at `nodes` (N + 1, D); the root is seen exactly."""
 
 
+class ObservationDefaults:
+    """The defaults of an observation model's hooks: it does not see the scene, and measures
+    nothing of itself."""
+
+    needs_scene: ClassVar[bool] = False
+    measured: ClassVar[tuple[Column, ...]] = ()
+
+
 @dataclass(frozen=True)
-class NodeObservation:
+class NodeObservation(ObservationDefaults):
     """The default observation model: the rope's nodes, each with Gaussian noise, some dropped.
 
     Attributes

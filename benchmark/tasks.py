@@ -25,10 +25,11 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from tsmrpm_bench.grid import ROPE_STATE_COLUMNS, TRAINING_STATE, RopeState, StateGrid
-from tsmrpm_bench.plugins import Registry
+from tsmrpm_bench.plugins import Registry, hook
 from tsmrpm_bench.records import (
     Column,
     NodeObservation,
+    ObservationDefaults,
     ObservationModel,
     Scores,
     Status,
@@ -80,6 +81,18 @@ class Task(Protocol):
         """The values of the task's `scores` columns for one trial; `result.execution` is
         None where the first step could not be executed."""
 
+    @property
+    def simulation(self) -> SimConfig:
+        """Its rope and layout: the defaults of a config's ``[simulation]``."""
+
+    def reward(self, values: Mapping[str, Any]) -> float:
+        """The Gymnasium environments' reward at a trial's end, from its row's `values`."""
+
+
+# What a task must have; the other hooks of `Task` have `RopeTask`'s defaults.
+REQUIRED_HOOKS = ("name", "training_state", "observation_model", "state_columns", "scores",
+                  "states", "fixtures", "teacher", "score")  # fmt: skip
+DECLARED_HOOKS = ("simulation", "reward")
 
 TASKS: Registry[Task] = Registry("task")
 
@@ -88,7 +101,7 @@ def columns_of(task: Task, model: type[ObservationModel] | None = None) -> tuple
     """The columns of `task`'s rows, observed by `model` (default the task's own): what the
     observation measures of itself goes before the task's scores."""
     model = model or task.observation_model
-    scores = (*getattr(model, "measured", ()), *task.scores)
+    scores = (*hook(model, "measured", ObservationDefaults), *task.scores)
     return row_columns(task.state_columns, model.columns, scores)
 
 
@@ -112,13 +125,17 @@ def identity(trial: Trial) -> dict:
 
 
 def register_task(task: Task) -> Task:
-    """Make `task` available by its name (to configs and the CLI)."""
-    if not isinstance(task, Task):
+    """Make `task` available by its name (to configs and the CLI). A task without the hooks
+    version 0.6 declares (`simulation`, `reward`) is registered with a DeprecationWarning,
+    and gets `RopeTask`'s defaults until version 0.7."""
+    if not all(hasattr(task, name) for name in REQUIRED_HOOKS):
         raise TypeError(
             "Expected a task with `name`, `training_state`, `observation_model`, "
             "`state_columns`, `scores`, `states`, `fixtures`, `teacher` and `score` (see "
             f"tsmrpm_bench.tasks.RopeTask), got {type(task)!r}."
         )
+    for name in DECLARED_HOOKS:
+        hook(task, name, RopeTask)  # says which it lacks, once
     return TASKS.register(task)
 
 
@@ -155,6 +172,10 @@ class RopeTask:
 
     def fixtures(self, nodes, config) -> tuple[Cylinder, ...]:
         return ()
+
+    def reward(self, values: Mapping[str, Any]) -> float:
+        """No reward: a task gives its own (`PaperScores.reward`, the loop's)."""
+        return 0.0
 
 
 def one_grasp_step(state: RopeState, config: SimConfig, waypoints, yaws) -> Step:

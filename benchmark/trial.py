@@ -21,10 +21,11 @@ from typing import Any
 import numpy as np
 from tsmrpm_bench.camera import Unobserved
 from tsmrpm_bench.config import BenchConfig
-from tsmrpm_bench.methods import Method, PlannedMethod, make_plans
-from tsmrpm_bench.plugins import load_plugins
+from tsmrpm_bench.methods import Method, MethodDefaults, PlannedMethod, make_plans
+from tsmrpm_bench.plugins import hook, load_plugins
 from tsmrpm_bench.records import (
     Demonstration,
+    ObservationDefaults,
     Observed,
     Plan,
     Row,
@@ -52,7 +53,7 @@ def observe(
     rng = np.random.default_rng(key + ([frame] if frame else []))
     rope = trial.simulation.rope
     model = trial.observation
-    if getattr(model, "needs_scene", False):
+    if hook(model, "needs_scene", ObservationDefaults):
         return model.observe(nodes, rng, rope.length_m, trial.state.root_pose, scene=scene)
     return model.observe(nodes, rng, rope.length_m, trial.state.root_pose)
 
@@ -60,7 +61,7 @@ def observe(
 def first_observation(trial: Trial, nodes: np.ndarray, scene: Scene) -> Observed:
     """The observation every method plans the first step from: of the scene as a trial
     starts (the rope on `nodes`, the arms at home) for a model that sees the scene."""
-    if getattr(trial.observation, "needs_scene", False):
+    if hook(trial.observation, "needs_scene", ObservationDefaults):
         task = TASKS.get(trial.task)
         scene.build(nodes, trial.state.root_pose, task.fixtures(nodes, trial.simulation))
     return observe(trial, nodes, 0, scene=scene)
@@ -231,7 +232,7 @@ class _MethodTrial(TrialRecorder):
         ended: Execution | None = None
         method = self.method_object
         for index in range(len(self.demo.steps)):
-            if index == 0 or getattr(method, "observes_once", False):
+            if index == 0 or hook(method, "observes_once", MethodDefaults):
                 observed = first
             else:
                 assert run is not None  # the first step started it

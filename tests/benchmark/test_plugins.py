@@ -163,3 +163,50 @@ def test_a_method_of_version_0_2_s_protocol_is_refused_pointing_to_its_migration
     with pytest.raises(TypeError, match=r"version 0.2's .*CHANGELOG.md's 0.3.0 Migration"):
         register_method(OldMethod())
     assert "old-method" not in METHODS.names()
+
+
+def test_a_plug_in_of_version_0_5_without_the_declared_hooks_runs_with_a_warning(tmp_path):
+    # A method and a task as version 0.5's docs wrote them: no `observes_once`, no
+    # `simulation` or `reward`. They keep working on their kinds' defaults, and say so.
+    from dataclasses import dataclass
+
+    from tsmrpm_bench.config import task_simulation
+    from tsmrpm_bench.methods import MethodDefaults, TpsRpm, register_method
+    from tsmrpm_bench.plugins import hook
+    from tsmrpm_bench.sim.config import SimConfig
+    from tsmrpm_bench.tasks import RopeTask, Straighten, register_task
+
+    @dataclass(frozen=True)
+    class OldTpsRpm:
+        name: str = "tps-rpm-0-5"
+        label: str = "TPS-RPM (0.5)"
+
+        def registration(self):
+            return TpsRpm().registration()
+
+        def plan(self, demonstration, step, observation, registration):
+            return TpsRpm().plan(demonstration, step, observation, registration)
+
+    class OldStraighten:  # every hook of 0.5's protocol, none of 0.6's
+        name = "straighten-0-5"
+        training_state = Straighten().training_state
+        observation_model = Straighten().observation_model
+        state_columns = Straighten().state_columns
+        scores = Straighten().scores
+        states = Straighten().states
+        fixtures = Straighten().fixtures
+        teacher = Straighten().teacher
+        score = Straighten().score
+
+    with pytest.warns(DeprecationWarning, match="lacks the hook `observes_once`.*MethodDefaults"):
+        method = register_method(OldTpsRpm())
+    with pytest.warns(DeprecationWarning) as warned:
+        task = register_task(OldStraighten())
+    said = [str(warning.message) for warning in warned]
+    assert any("lacks the hook `simulation`" in text and "RopeTask" in text for text in said)
+    assert any("lacks the hook `reward`" in text for text in said)
+
+    assert hook(method, "observes_once", MethodDefaults) is False
+    assert task_simulation(task) == SimConfig()
+    assert hook(task, "reward", RopeTask)({"distortion_m2": 1e-5}) == 0.0
+    assert METHODS.get("tps-rpm-0-5") is method and TASKS.get("straighten-0-5") is task
