@@ -9,6 +9,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +100,62 @@ def _load_config(name_or_path: str):
         return load_config(configs.resolve(name_or_path))
     except FileNotFoundError as error:
         raise ConfigError(str(error)) from None
+
+
+def _run_parser(add_command: Callable[..., argparse.ArgumentParser]) -> None:
+    """`run`'s options."""
+    run = add_command(
+        "run",
+        help="the benchmark sweep: every state of a config, each method, simulated",
+        description=(
+            "Record the demonstration, then plan, execute and measure every trial of the "
+            "config; rows go to OUT/trials.csv, the run's provenance to OUT/run.json."
+        ),
+    )
+    run.add_argument(
+        "--config", default=DEFAULT_CONFIG, help="a TOML file, or a shipped config's name"
+    )
+    run.add_argument(
+        "--out", type=Path, help="output folder (default: results/NAME, NAME the config's name)"
+    )
+    run.add_argument(
+        "--workers",
+        type=_at_most(MAX_WORKERS),
+        help=(
+            "worker processes of the local pool or the local Dask cluster (default: the CPU "
+            "count); with --scheduler, states kept in flight are twice this (default: the "
+            "cluster's worker threads)"
+        ),
+    )
+    run.add_argument(
+        "--executor",
+        choices=["process", "dask"],
+        default="process",
+        help="a local pool of processes (default), or a Dask cluster (needs the dask extra)",
+    )
+    run.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help=(
+            "with --executor dask: a running Dask scheduler to connect to, e.g. "
+            "tcp://10.0.0.5:8786 (default: start a local cluster of --workers processes)"
+        ),
+    )
+    run.add_argument(
+        "--scheduler-timeout",
+        type=_at_most(MAX_TIMEOUT_S),
+        default=30,
+        metavar="SECONDS",
+        help="how long to wait for the scheduler to answer and for its first worker",
+    )
+    subset = run.add_mutually_exclusive_group()
+    subset.add_argument("--trials", help="only these trial ids, e.g. 3,17,250")
+    subset.add_argument("--limit", type=_positive, help="only the first K trials")
+    run.add_argument("--resume", action="store_true", help="run only the trials OUT lacks")
+    run.add_argument(
+        "--dry-run", action="store_true", help="write OUT/states.csv and count the trials"
+    )
+    run.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -213,6 +270,25 @@ def _command() -> list[str]:
     return ["tsmrpm-bench", *sys.argv[1:]]
 
 
+def _report_parser(add_command: Callable[..., argparse.ArgumentParser]) -> None:
+    """`report`'s options."""
+    report = add_command(
+        "report",
+        help="Table I, figures and report.md of a finished run",
+        description=(
+            "Read OUT/trials.csv (and OUT/run.json, OUT/demos/) and write table1.md, "
+            "table1.csv, figures/*.png and report.md into OUT."
+        ),
+    )
+    report.add_argument("out", type=Path, help="the run's output folder")
+    report.add_argument(
+        "--partial",
+        action="store_true",
+        help="report an unfinished run's rows so far (rows.csv), marked partial",
+    )
+    report.set_defaults(handler=_report)
+
+
 def _report(args: argparse.Namespace) -> int:
     from tsmrpm_bench.report import write_report
 
@@ -220,6 +296,40 @@ def _report(args: argparse.Namespace) -> int:
     print((args.out / "report.md").read_text().split("## Table I")[0].strip())
     print(f"wrote {len(written)} files into {args.out}")
     return 0
+
+
+def _show_parser(add_command: Callable[..., argparse.ArgumentParser]) -> None:
+    """`show`'s options."""
+    show = add_command(
+        "show",
+        help="replay one trial in the GUI, or headless into a GIF or a PNG strip",
+        description=(
+            "Run one trial again and print its row: a trial of a run folder (with that run's "
+            "config and demonstration), or of a config."
+        ),
+    )
+    show.add_argument(
+        "run", nargs="?", type=Path, help="a run's output folder (default: --config's trials)"
+    )
+    show.add_argument(
+        "--config", help=f"a TOML file, or a shipped config's name (default: {DEFAULT_CONFIG})"
+    )
+    show.add_argument("--trial", type=int, required=True, help="trial id")
+    show.add_argument(
+        "--method",
+        default="tsm-rpm",
+        help="a method's name, or several separated by commas (shown side by side)",
+    )
+    show.add_argument(
+        "--view", choices=["top", "perspective"], default="perspective", help="camera"
+    )
+    show.add_argument("--gui", action="store_true", help="in the PyBullet GUI (needs a display)")
+    show.add_argument("--gif", type=Path, help="write an animated GIF (TinyRenderer)")
+    show.add_argument("--png", type=Path, help="write a strip of frames as PNG")
+    show.add_argument(
+        "--demos", type=Path, help="folder of saved demonstrations (default: record one)"
+    )
+    show.set_defaults(handler=_show)
 
 
 def _show(args: argparse.Namespace) -> int:
@@ -255,12 +365,88 @@ def _show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare_parser(add_command: Callable[..., argparse.ArgumentParser]) -> None:
+    """`compare`'s options."""
+    compare = add_command(
+        "compare",
+        help="are two runs' rows identical apart from timing; Table I's differences",
+        description=(
+            "Match the rows of two runs on (trial_id, method): list the rows one lacks and the "
+            "cells that differ (timing columns aside), and per method the paired difference "
+            "B - A of Table I's figures with 95% intervals. Exit status 0 when identical, 1 "
+            "when not."
+        ),
+    )
+    compare.add_argument("run_a", type=Path, help="a run folder (or its trials.csv)")
+    compare.add_argument("run_b", type=Path, help="another run folder")
+    compare.add_argument(
+        "--rtol",
+        type=float,
+        default=0.0,
+        help="numeric cells within this relative difference count as equal (default: "
+        "%(default)s, identical to the last digit)",
+    )
+    compare.set_defaults(handler=_compare)
+
+
 def _compare(args: argparse.Namespace) -> int:
     from tsmrpm_bench.compare import compare_runs, summary
 
     comparison = compare_runs(args.run_a, args.run_b, args.rtol)
     print(summary(comparison, args.run_a, args.run_b))
     return 0 if comparison.identical else 1
+
+
+def _registration_quality_parser(add_command: Callable[..., argparse.ArgumentParser]) -> None:
+    """`registration-quality`'s options."""
+    quality = add_command(
+        "registration-quality",
+        help="rate of good registrations of the training rope over the paper's 7350 states",
+        description=(
+            "Register the training rope (the equal-sided L) onto every test state of the "
+            "paper's grid and count the registrations that keep the rope's ends and order."
+        ),
+    )
+    quality.add_argument(
+        "--config", default=DEFAULT_CONFIG, help="a TOML file or shipped config: its grid"
+    )
+    quality.add_argument(
+        "--out", type=Path, default=Path("results/registration-quality"), help="output folder"
+    )
+    quality.add_argument(
+        "--every",
+        type=_positive,
+        default=1,
+        help="use the states whose trial id is a multiple of N (1: every state of the grid)",
+    )
+    quality.add_argument(
+        "--workers",
+        type=_at_most(MAX_WORKERS),
+        default=os.cpu_count() or 1,
+        help="worker processes",
+    )
+    quality.add_argument(
+        "--variant",
+        action="append",
+        choices=["default", "root-anchored", "plain", "cpd"],
+        help="registration variant (repeatable; default: default and root-anchored)",
+    )
+    quality.add_argument(
+        "--clouds",
+        action="store_true",
+        help="register onto point clouds of known ropes instead (even, uneven, occluded, 3D, "
+        "helix; see diagnostics/cloud_quality.py), --cases of each",
+    )
+    quality.add_argument(
+        "--cases", type=_positive, default=100, help="clouds per family with --clouds"
+    )
+    quality.add_argument(
+        "--observed",
+        action="store_true",
+        help="register onto what the config's trials observe instead (a camera's cloud, and "
+        "the rope traced in it): every --every-th trial of the config's list, per setting",
+    )
+    quality.set_defaults(handler=_registration_quality)
 
 
 def _registration_quality(args: argparse.Namespace) -> int:
@@ -324,6 +510,35 @@ def _cloud_quality(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reachability_parser(add_command: Callable[..., argparse.ArgumentParser]) -> None:
+    """`reachability`'s options."""
+    reach = add_command(
+        "reachability",
+        help="fraction of the plans' waypoints the free arm reaches with the gripper down",
+        description=(
+            "Plan the straightening demonstration onto the grid's states and check every "
+            "waypoint by IK (TPS-RPM plans are cut where they overstretch the rope; TSM-RPM "
+            "plans are checked on the 42 rope shapes, which fix them relative to the root)."
+        ),
+    )
+    reach.add_argument(
+        "--method", choices=["tps-rpm", "tsm-rpm"], default="tsm-rpm", help="whose plans"
+    )
+    reach.add_argument(
+        "--config", default=DEFAULT_CONFIG, help="a TOML file or shipped config: its grid"
+    )
+    reach.add_argument(
+        "--every",
+        type=_positive,
+        default=1,
+        help="use the states whose trial id is a multiple of N (TSM-RPM: of the rope shapes)",
+    )
+    reach.add_argument(
+        "--out", type=Path, default=Path("results/reachability"), help="output folder"
+    )
+    reach.set_defaults(handler=_reachability)
+
+
 def _reachability(args: argparse.Namespace) -> int:
     from tsmrpm_bench.diagnostics.reachability import measure, workspace_coverage
     from tsmrpm_bench.grid import StateGrid
@@ -359,6 +574,34 @@ def _reachability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _perf_parser(add_command: Callable[..., argparse.ArgumentParser]) -> None:
+    """`perf`'s options."""
+    perf = add_command(
+        "perf",
+        help="the benchmark of record: registration and simulation costs (medians, ratios "
+        "against baselines run in the same process)",
+        description=(
+            "Time tps_rpm (default and plain configurations) on ropes of 21 to 200 points "
+            "beside a straightforward NumPy TPS-RPM and the NumPy reference, the throughput of "
+            "tps_rpm_many, the first call in a fresh process, and the cost of a simulation "
+            "step while the arms track a plan against the idle scene; writes OUT/perf.json."
+        ),
+    )
+    perf.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/perf"),
+        help="output folder (default: %(default)s)",
+    )
+    perf.add_argument(
+        "--trials",
+        type=_at_most(100),
+        default=3,
+        help="simulated trials (default: %(default)s)",
+    )
+    perf.set_defaults(handler=_perf)
+
+
 def _perf(args: argparse.Namespace) -> int:
     from tsmrpm_bench.diagnostics.perf import format_perf, run_perf
 
@@ -366,6 +609,18 @@ def _perf(args: argparse.Namespace) -> int:
     print(format_perf(figures))
     print(f"wrote {args.out / 'perf.json'}")
     return 0
+
+
+# Every command's options, each defined beside its handler, in the order --help lists them.
+COMMANDS = (
+    _run_parser,
+    _report_parser,
+    _show_parser,
+    _compare_parser,
+    _registration_quality_parser,
+    _reachability_parser,
+    _perf_parser,
+)
 
 
 class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
@@ -392,226 +647,8 @@ def build_parser() -> argparse.ArgumentParser:
         """A subcommand whose --help shows its defaults."""
         return commands.add_parser(name, formatter_class=_DefaultsHelp, **kwargs)
 
-    run = add_command(
-        "run",
-        help="the benchmark sweep: every state of a config, each method, simulated",
-        description=(
-            "Record the demonstration, then plan, execute and measure every trial of the "
-            "config; rows go to OUT/trials.csv, the run's provenance to OUT/run.json."
-        ),
-    )
-    run.add_argument(
-        "--config", default=DEFAULT_CONFIG, help="a TOML file, or a shipped config's name"
-    )
-    run.add_argument(
-        "--out", type=Path, help="output folder (default: results/NAME, NAME the config's name)"
-    )
-    run.add_argument(
-        "--workers",
-        type=_at_most(MAX_WORKERS),
-        help=(
-            "worker processes of the local pool or the local Dask cluster (default: the CPU "
-            "count); with --scheduler, states kept in flight are twice this (default: the "
-            "cluster's worker threads)"
-        ),
-    )
-    run.add_argument(
-        "--executor",
-        choices=["process", "dask"],
-        default="process",
-        help="a local pool of processes (default), or a Dask cluster (needs the dask extra)",
-    )
-    run.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help=(
-            "with --executor dask: a running Dask scheduler to connect to, e.g. "
-            "tcp://10.0.0.5:8786 (default: start a local cluster of --workers processes)"
-        ),
-    )
-    run.add_argument(
-        "--scheduler-timeout",
-        type=_at_most(MAX_TIMEOUT_S),
-        default=30,
-        metavar="SECONDS",
-        help="how long to wait for the scheduler to answer and for its first worker",
-    )
-    subset = run.add_mutually_exclusive_group()
-    subset.add_argument("--trials", help="only these trial ids, e.g. 3,17,250")
-    subset.add_argument("--limit", type=_positive, help="only the first K trials")
-    run.add_argument("--resume", action="store_true", help="run only the trials OUT lacks")
-    run.add_argument(
-        "--dry-run", action="store_true", help="write OUT/states.csv and count the trials"
-    )
-    run.set_defaults(handler=_run)
-
-    report = add_command(
-        "report",
-        help="Table I, figures and report.md of a finished run",
-        description=(
-            "Read OUT/trials.csv (and OUT/run.json, OUT/demos/) and write table1.md, "
-            "table1.csv, figures/*.png and report.md into OUT."
-        ),
-    )
-    report.add_argument("out", type=Path, help="the run's output folder")
-    report.add_argument(
-        "--partial",
-        action="store_true",
-        help="report an unfinished run's rows so far (rows.csv), marked partial",
-    )
-    report.set_defaults(handler=_report)
-
-    show = add_command(
-        "show",
-        help="replay one trial in the GUI, or headless into a GIF or a PNG strip",
-        description=(
-            "Run one trial again and print its row: a trial of a run folder (with that run's "
-            "config and demonstration), or of a config."
-        ),
-    )
-    show.add_argument(
-        "run", nargs="?", type=Path, help="a run's output folder (default: --config's trials)"
-    )
-    show.add_argument(
-        "--config", help=f"a TOML file, or a shipped config's name (default: {DEFAULT_CONFIG})"
-    )
-    show.add_argument("--trial", type=int, required=True, help="trial id")
-    show.add_argument(
-        "--method",
-        default="tsm-rpm",
-        help="a method's name, or several separated by commas (shown side by side)",
-    )
-    show.add_argument(
-        "--view", choices=["top", "perspective"], default="perspective", help="camera"
-    )
-    show.add_argument("--gui", action="store_true", help="in the PyBullet GUI (needs a display)")
-    show.add_argument("--gif", type=Path, help="write an animated GIF (TinyRenderer)")
-    show.add_argument("--png", type=Path, help="write a strip of frames as PNG")
-    show.add_argument(
-        "--demos", type=Path, help="folder of saved demonstrations (default: record one)"
-    )
-    show.set_defaults(handler=_show)
-
-    compare = add_command(
-        "compare",
-        help="are two runs' rows identical apart from timing; Table I's differences",
-        description=(
-            "Match the rows of two runs on (trial_id, method): list the rows one lacks and the "
-            "cells that differ (timing columns aside), and per method the paired difference "
-            "B - A of Table I's figures with 95% intervals. Exit status 0 when identical, 1 "
-            "when not."
-        ),
-    )
-    compare.add_argument("run_a", type=Path, help="a run folder (or its trials.csv)")
-    compare.add_argument("run_b", type=Path, help="another run folder")
-    compare.add_argument(
-        "--rtol",
-        type=float,
-        default=0.0,
-        help="numeric cells within this relative difference count as equal (default: "
-        "%(default)s, identical to the last digit)",
-    )
-    compare.set_defaults(handler=_compare)
-
-    quality = add_command(
-        "registration-quality",
-        help="rate of good registrations of the training rope over the paper's 7350 states",
-        description=(
-            "Register the training rope (the equal-sided L) onto every test state of the "
-            "paper's grid and count the registrations that keep the rope's ends and order."
-        ),
-    )
-    quality.add_argument(
-        "--config", default=DEFAULT_CONFIG, help="a TOML file or shipped config: its grid"
-    )
-    quality.add_argument(
-        "--out", type=Path, default=Path("results/registration-quality"), help="output folder"
-    )
-    quality.add_argument(
-        "--every",
-        type=_positive,
-        default=1,
-        help="use the states whose trial id is a multiple of N (1: every state of the grid)",
-    )
-    quality.add_argument(
-        "--workers",
-        type=_at_most(MAX_WORKERS),
-        default=os.cpu_count() or 1,
-        help="worker processes",
-    )
-    quality.add_argument(
-        "--variant",
-        action="append",
-        choices=["default", "root-anchored", "plain", "cpd"],
-        help="registration variant (repeatable; default: default and root-anchored)",
-    )
-    quality.add_argument(
-        "--clouds",
-        action="store_true",
-        help="register onto point clouds of known ropes instead (even, uneven, occluded, 3D, "
-        "helix; see diagnostics/cloud_quality.py), --cases of each",
-    )
-    quality.add_argument(
-        "--cases", type=_positive, default=100, help="clouds per family with --clouds"
-    )
-    quality.add_argument(
-        "--observed",
-        action="store_true",
-        help="register onto what the config's trials observe instead (a camera's cloud, and "
-        "the rope traced in it): every --every-th trial of the config's list, per setting",
-    )
-    quality.set_defaults(handler=_registration_quality)
-
-    reach = add_command(
-        "reachability",
-        help="fraction of the plans' waypoints the free arm reaches with the gripper down",
-        description=(
-            "Plan the straightening demonstration onto the grid's states and check every "
-            "waypoint by IK (TPS-RPM plans are cut where they overstretch the rope; TSM-RPM "
-            "plans are checked on the 42 rope shapes, which fix them relative to the root)."
-        ),
-    )
-    reach.add_argument(
-        "--method", choices=["tps-rpm", "tsm-rpm"], default="tsm-rpm", help="whose plans"
-    )
-    reach.add_argument(
-        "--config", default=DEFAULT_CONFIG, help="a TOML file or shipped config: its grid"
-    )
-    reach.add_argument(
-        "--every",
-        type=_positive,
-        default=1,
-        help="use the states whose trial id is a multiple of N (TSM-RPM: of the rope shapes)",
-    )
-    reach.add_argument(
-        "--out", type=Path, default=Path("results/reachability"), help="output folder"
-    )
-    reach.set_defaults(handler=_reachability)
-
-    perf = add_command(
-        "perf",
-        help="the benchmark of record: registration and simulation costs (medians, ratios "
-        "against baselines run in the same process)",
-        description=(
-            "Time tps_rpm (default and plain configurations) on ropes of 21 to 200 points "
-            "beside a straightforward NumPy TPS-RPM and the NumPy reference, the throughput of "
-            "tps_rpm_many, the first call in a fresh process, and the cost of a simulation "
-            "step while the arms track a plan against the idle scene; writes OUT/perf.json."
-        ),
-    )
-    perf.add_argument(
-        "--out",
-        type=Path,
-        default=Path("results/perf"),
-        help="output folder (default: %(default)s)",
-    )
-    perf.add_argument(
-        "--trials",
-        type=_at_most(100),
-        default=3,
-        help="simulated trials (default: %(default)s)",
-    )
-    perf.set_defaults(handler=_perf)
+    for add in COMMANDS:
+        add(add_command)
     return parser
 
 
