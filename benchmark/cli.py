@@ -540,14 +540,9 @@ def _reachability_parser(add_command: Callable[..., argparse.ArgumentParser]) ->
 
 
 def _reachability(args: argparse.Namespace) -> int:
-    from tsmrpm_bench.diagnostics.reachability import measure, workspace_coverage
-    from tsmrpm_bench.grid import StateGrid
+    from tsmrpm_bench.diagnostics.reachability import measure, planned_grid, workspace_coverage
 
-    config = _load_config(args.config)
-    grid = config.grid
-    if args.method == "tsm-rpm":
-        # TSM-RPM plans relative to the root depend on the rope's shape only (L0, theta_c).
-        grid = StateGrid((0.0,), (0.0,), (0.0,), l0_m=grid.l0_m, theta_c_deg=grid.theta_c_deg)
+    grid = planned_grid(_load_config(args.config).grid, args.method)
     states = len(range(0, len(grid), args.every))
     print(
         f"planning {states} of {len(grid)} states (every {args.every}-th by trial id)",

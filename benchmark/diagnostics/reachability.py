@@ -35,6 +35,14 @@ def plan_waypoints(state: RopeState, method: str, demo: np.ndarray) -> np.ndarra
     return positions if len(over) == 0 else positions[: over[0] + 1]
 
 
+def planned_grid(grid: StateGrid, method: str) -> StateGrid:
+    """The states whose plans `measure` checks: the whole grid, or for TSM-RPM, whose plans
+    relative to the root depend on the rope's shape only (L0, theta_c), its rope shapes."""
+    if method == "tsm-rpm":
+        return StateGrid((0.0,), (0.0,), (0.0,), l0_m=grid.l0_m, theta_c_deg=grid.theta_c_deg)
+    return grid
+
+
 def measure(
     grid: StateGrid,
     method: str,
