@@ -24,7 +24,7 @@ from typing import TypedDict
 import numpy as np
 import pandas as pd
 from tsmrpm_bench.camera import CameraObservation
-from tsmrpm_bench.config import BenchConfig
+from tsmrpm_bench.config import BenchConfig, with_settings
 from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.methods import METHODS, method_label
 from tsmrpm_bench.plugins import PluginError
@@ -464,7 +464,7 @@ def _changed_method_settings(config: BenchConfig, name: str) -> dict:
     return {
         key: value
         for key, value in dict(config.method_settings).get(name, ())
-        if value != getattr(method, key)
+        if with_settings(method, {key: value}) != method
     }
 
 
@@ -490,14 +490,18 @@ def config_differences(config: BenchConfig, paper: BenchConfig) -> list[str]:
         for key, value in changed.items():
             if f"methods.{name}.{key}" not in swept:
                 default = getattr(METHODS.get(name), key)
+                if isinstance(value, dict):  # a settings dataclass: the fields it sets
+                    default = {field: getattr(default, field) for field in value}
                 texts.append(
                     f"methods.{name}.{key} = {_value_text(value)} (the method's default: "
                     f"{_value_text(default)})"
                 )
     for key, values in swept.items():
         if key.startswith("methods."):
-            name, field = key.removeprefix("methods.").rsplit(".", 1)
-            default = getattr(METHODS.get(name), field)
+            name, *path = key.removeprefix("methods.").split(".")
+            default = METHODS.get(name)
+            for field in path:  # a field, or a field of its settings dataclass
+                default = getattr(default, field)
             texts.append(
                 f"{key} swept over {_value_text(list(values))} (the method's default: "
                 f"{_value_text(default)})"

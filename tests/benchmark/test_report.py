@@ -344,3 +344,21 @@ def test_the_report_writes_its_tables_and_row_figures_without_pybullet(smoke_run
         "(trial.png, tangent_graphs.png, final_shapes.png) are left out: they need PyBullet" in text
     )
     assert (out / "table1.md").is_file() and (out / "table1.csv").is_file()
+
+
+def test_the_conditions_name_a_method_s_settings_table_and_its_sweep():
+    from tsmrpm_bench.config import parse_config
+    from tsmrpm_bench.report import config_differences, paper_config
+
+    config = parse_config(
+        {
+            "run": {"methods": ["tps-rpm", "cpd"]},
+            "methods": {"cpd": {"config": {"beta": [2.0, 3.0], "w": 0.1}}},
+        }
+    )
+
+    texts = config_differences(config, paper_config())
+    assert "methods.cpd.config.beta swept over [2.0, 3.0] (the method's default: 2.0)" in texts
+    assert "methods.cpd.config = {'beta': 2.0, 'w': 0.1} (the method's default: " in " ".join(
+        texts
+    )
