@@ -38,9 +38,11 @@ from tsmrpm_bench.records import TIMING_COLUMNS
 from tsmrpm_bench.run_folder import FolderError, RowsError, RunFolder, read_rows
 from tsmrpm_bench.tasks import TASKS
 
-# A figure compared per method: (column, label, scale, summary), "spread" or "rate" as the
-# column declares it (`records.Column.summary`). The registration time is every task's.
-REGISTRATION_FIGURE = ("registration_s", "registration (ms)", 1e3, "spread")
+# A figure compared per method: (column, label, scale, kind). The kind is the column's
+# `records.Column.summary`: a "spread" over the trials ok in both runs, with the KS test; a
+# "rate" over all, by its paired difference only. The registration time, every task's, is a
+# "time": over all trials, with the KS test.
+REGISTRATION_FIGURE = ("registration_s", "registration (ms)", 1e3, "time")
 
 
 class CompareError(UserError, ValueError):
@@ -130,14 +132,14 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
                     continue
             differing.append((*key, column, a, b))
     figures: dict[str, dict[str, Difference]] = {}
+    compared_figures = [f for f in _figures(Path(run_a), rows_a)
+                        if f[0] in columns_a and f[0] in columns_b]  # fmt: skip
     for method in sorted({method for _, method in common}):
         keys = [key for key in common if key[1] == method]
         figures[method] = {}
-        for column, label, scale, kind in _figures(Path(run_a), rows_a):
+        for column, label, scale, kind in compared_figures:
             pairs = [(rows_a[k], rows_b[k]) for k in keys]
-            if column not in columns_a or column not in columns_b:
-                continue
-            if kind == "spread" and column != REGISTRATION_FIGURE[0]:  # over trials ok in both
+            if kind == "spread":
                 pairs = [(a, b) for a, b in pairs if a["status"] == b["status"] == "ok"]
             values = [
                 (scale * _value(a[column]), scale * _value(b[column]))
@@ -145,7 +147,7 @@ def compare_runs(run_a: Path, run_b: Path, rtol: float = 0.0) -> Comparison:
                 if _number(a.get(column)) and _number(b.get(column))
             ]
             difference = _paired([b - a for a, b in values])
-            if kind == "spread" and len(values) > 1:  # a rate: by its paired difference only
+            if kind != "rate" and len(values) > 1:
                 a_values, b_values = zip(*values, strict=True)
                 ks_pvalue = _ks_pvalue(a_values, b_values)
                 difference = replace(difference, ks_pvalue=ks_pvalue)

@@ -419,11 +419,12 @@ def _methods(tables: dict, methods, source: str, sweep: list) -> tuple:
         lists = _list_valued(method)
         nested = {f.name: getattr(method, f.name) for f in dataclasses.fields(method)
                   if dataclasses.is_dataclass(getattr(method, f.name))}  # fmt: skip
-        scalars = {key: _first_values(value, _list_valued(nested[key]), source,
-                                      f"{section}.{key}")
-                   if key in nested and isinstance(value, dict) else value
-                   for key, value in _first_values(table, lists | set(nested), source,
-                                                   section).items()}  # fmt: skip
+        scalars = _first_values(table, lists | set(nested), source, section)
+        for key in set(scalars) & set(nested):  # a settings table's own first values
+            if isinstance(scalars[key], dict):
+                scalars[key] = _first_values(
+                    scalars[key], _list_valued(nested[key]), source, f"{section}.{key}"
+                )
         own = _method_fields(method, scalars, source, section)
 
         def check(key, item, method=method, scalars=scalars, section=section):

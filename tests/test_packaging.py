@@ -15,9 +15,11 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def wheel(tmp_path_factory) -> Path:
+def wheel_build(tmp_path_factory) -> tuple[Path, str]:
+    """The wheel, built once for the module with the environment's pinned setuptools, and
+    what the build printed."""
     folder = tmp_path_factory.mktemp("wheel")
-    subprocess.run(
+    built = subprocess.run(
         [
             sys.executable,
             "-m",
@@ -30,33 +32,22 @@ def wheel(tmp_path_factory) -> Path:
             str(folder),
             str(REPO),
         ],
-        check=True,
-        capture_output=True,
-        timeout=600,
-    )
-    (path,) = folder.glob("tsmrpm-*.whl")
-    return path
-
-
-def test_the_wheel_builds_without_a_warning(tmp_path):
-    built = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "wheel",
-            "--no-deps",
-            "--no-build-isolation",
-            "-w",
-            str(tmp_path),
-            str(REPO),
-        ],
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert built.returncode == 0, built.stderr
-    assert "Warning" not in built.stdout + built.stderr
+    (path,) = folder.glob("tsmrpm-*.whl")
+    return path, built.stdout + built.stderr
+
+
+@pytest.fixture(scope="module")
+def wheel(wheel_build) -> Path:
+    return wheel_build[0]
+
+
+def test_the_wheel_builds_without_a_warning(wheel_build):
+    assert "Warning" not in wheel_build[1]
 
 
 def test_the_environment_is_the_pinned_set():
