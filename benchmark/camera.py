@@ -25,12 +25,32 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-from tsmrpm_bench.records import Column, Observation, ObservationDefaults, Observed
+from tsmrpm_bench.methods import MethodDefaults
+from tsmrpm_bench.plugins import hook
+from tsmrpm_bench.records import (
+    Column,
+    Observation,
+    ObservationDefaults,
+    Observed,
+    expected_type,
+    register_observation,
+)
 
 from tsmrpm import polyline_distance, trace_rope
 
 CAMERAS = ("nodes", "overhead", "oblique", "custom")
 MAX_PIXELS = 1920 * 1080
+# The keys of [observation.camera]; `placement` is the model's `camera`.
+CAMERA_KEYS = ("placement", "width", "height", "fov_deg", "position", "target")
+# Where a config sets the settings whose type a wrong value is named by.
+CONFIG_NAMES = {
+    "camera": "observation.camera.placement",
+    "width": "observation.camera.width",
+    "height": "observation.camera.height",
+    "fov_deg": "observation.camera.fov_deg",
+    "depth_noise": "observation.depth_noise",
+    "voxel_m": "observation.voxel_m",
+}
 
 
 class Unobserved(RuntimeError):
@@ -68,6 +88,7 @@ class CameraObservation(ObservationDefaults):
     target: tuple[float, float, float] | None = None
     voxel_m: float = 0.004
 
+    name: ClassVar[str] = "camera"
     needs_scene: ClassVar[bool] = True
     columns: ClassVar[tuple[Column, ...]] = (
         Column("camera", "str", "the camera: a named placement, custom, or nodes (the reference)"),
@@ -127,6 +148,68 @@ class CameraObservation(ObservationDefaults):
                     "Expected the camera's `target` at least 1 mm from its `position`, got "
                     f"{self.target} and {self.position}."
                 )
+
+    @classmethod
+    def settings_of(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """``[observation]`` with its ``[observation.camera]`` table's keys as the model's
+        fields: `placement` as `camera`, `position` and `target` as tuples (a `position`
+        alone makes the camera "custom")."""
+        table = dict(table)
+        camera = table.pop("camera", None)
+        if camera is not None:
+            if not isinstance(camera, dict):
+                raise ValueError(
+                    "observation.camera must be a table, [observation.camera], of "
+                    f"{', '.join(sorted(CAMERA_KEYS))}"
+                )
+            for key, value in camera.items():
+                if key not in CAMERA_KEYS:
+                    raise ValueError(f"unknown key '{key}' in [observation.camera]")
+                if key in ("position", "target"):
+                    if not (isinstance(value, list) and len(value) == 3
+                            and all(_is_number(v) for v in value)):  # fmt: skip
+                        raise ValueError(f"observation.camera.{key} must be [x, y, z] in metres")
+                    value = tuple(float(v) for v in value)
+                table["camera" if key == "placement" else key] = value
+            if "position" in table and "camera" not in table:
+                table["camera"] = "custom"
+        return super().settings_of(table)
+
+    @classmethod
+    def configured(cls, settings: dict[str, Any]) -> CameraObservation:
+        for key, value in settings.items():
+            if key in CONFIG_NAMES and (expected := expected_type(getattr(cls, key), value)):
+                raise ValueError(f"{CONFIG_NAMES[key]} must be {expected}, got {value!r}")
+        return super().configured(settings)
+
+    def registration_note(self, methods) -> str:
+        """On a cloud the methods that plan from the traced rope register onto it, the others
+        onto the cloud, each its own registration."""
+        traced = [m.label for m in methods if hook(m, "plans_on_traced_rope", MethodDefaults)]
+        cloud = [m.label for m in methods if not hook(m, "plans_on_traced_rope", MethodDefaults)]
+        parts = []
+        if cloud:
+            parts.append(f"{_and(cloud)} onto the cloud")
+        if traced:
+            parts.append(f"{_and(traced)} onto the rope traced in it")
+        return (
+            "Each method's registration time is the registration it plans from plus its own "
+            f"transfer. On a camera's cloud the training rope is registered {' and '.join(parts)}, "
+            "each method its own registration (the tracing is the observation's, not counted); "
+            "on the nodes (camera = nodes) the methods of one kind of registration share it, as "
+            "in the paper's run."
+        )
+
+    def report_figures(self, trials, config, demo, folder):
+        """The camera trial figure (`camera_figure`): what a camera saw and the plans made of
+        it; it replays the trial, so it needs PyBullet."""
+        from tsmrpm_bench.report.figures import Figures, replayable
+
+        if blocked := replayable(config, demo, trials, ("camera_trial.png",)):
+            return Figures(notes=(blocked,))
+        from tsmrpm_bench.camera_figure import camera_trial
+
+        return Figures(drawn=tuple(camera_trial(trials, config, demo, folder)))
 
     def observe(
         self,
@@ -231,3 +314,14 @@ def _nearest_nodes(cloud: np.ndarray, segments: np.ndarray, nodes: np.ndarray) -
     ends = np.stack([segments, segments + 1], axis=1)
     distances = np.linalg.norm(cloud[:, None, :] - nodes[ends], axis=2)
     return ends[np.arange(len(cloud)), distances.argmin(axis=1)]
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _and(words: list[str]) -> str:
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
+
+
+register_observation(CameraObservation)

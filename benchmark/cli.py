@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tsmrpm_bench.diagnostics import QUALITY_VARIANTS, REACHABILITY_METHODS
 from tsmrpm_bench.errors import UserError
 
 import tsmrpm
@@ -317,11 +318,11 @@ def _show_parser(add_command: Callable[..., argparse.ArgumentParser]) -> None:
     show.add_argument("--trial", type=int, required=True, help="trial id")
     show.add_argument(
         "--method",
-        default="tsm-rpm",
-        help="a method's name, or several separated by commas (shown side by side)",
+        help="a method's name, or several separated by commas, shown side by side (default: "
+        "the config's methods)",
     )
     show.add_argument(
-        "--view", choices=["top", "perspective"], default="perspective", help="camera"
+        "--view", choices=["top", "perspective"], default="perspective", help="viewpoint"
     )
     show.add_argument("--gui", action="store_true", help="in the PyBullet GUI (needs a display)")
     show.add_argument("--gif", type=Path, help="write an animated GIF (TinyRenderer)")
@@ -338,7 +339,6 @@ def _show(args: argparse.Namespace) -> int:
     from tsmrpm_bench.methods import METHODS
     from tsmrpm_bench.show import gui_unavailable, run_of, show
 
-    methods = tuple(m.strip() for m in args.method.split(",") if m.strip())
     if args.run is not None and args.config is not None:
         raise UsageError("give a run folder or --config, not both")
     if args.run is not None:
@@ -349,6 +349,8 @@ def _show(args: argparse.Namespace) -> int:
         raise UsageError(
             f"--trial must name a trial_id in 0..{config.trial_count() - 1}, got {args.trial}"
         )
+    named = (args.method or "").split(",")
+    methods = tuple(m.strip() for m in named if m.strip()) or config.methods
     for method in methods:
         METHODS.get(method)
     if args.gui and (reason := gui_unavailable()):
@@ -428,7 +430,7 @@ def _registration_quality_parser(add_command: Callable[..., argparse.ArgumentPar
     quality.add_argument(
         "--variant",
         action="append",
-        choices=["default", "root-anchored", "plain", "cpd"],
+        choices=QUALITY_VARIANTS,
         help="registration variant (repeatable; default: default and root-anchored)",
     )
     quality.add_argument(
@@ -522,7 +524,10 @@ def _reachability_parser(add_command: Callable[..., argparse.ArgumentParser]) ->
         ),
     )
     reach.add_argument(
-        "--method", choices=["tps-rpm", "tsm-rpm"], default="tsm-rpm", help="whose plans"
+        "--method",
+        choices=REACHABILITY_METHODS,
+        default=REACHABILITY_METHODS[-1],
+        help="whose plans (default %(default)s)",
     )
     reach.add_argument(
         "--config", default=DEFAULT_CONFIG, help="a TOML file or shipped config: its grid"
@@ -668,33 +673,14 @@ def _at_most(maximum: int):
     return parse
 
 
-def _import_pybullet_quietly() -> None:
-    """Import pybullet with its build-time banner sent to stderr, so that stdout holds only
-    what the commands print."""
-    if "pybullet" in sys.modules:
-        return
-    import ctypes
-
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        os.dup2(2, 1)
-        import pybullet  # noqa: F401
-
-        ctypes.CDLL(None).fflush(None)
-    except (ImportError, OSError, AttributeError):
-        pass
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run a command; every expected failure (a `UserError`) is one line on stderr and exit
     status 2, an interruption exit status 130 (SIGINT) or 143 (SIGTERM), and anything else
     its traceback, as a bug, with exit status 1."""
     args = build_parser().parse_args(argv)
-    _import_pybullet_quietly()
+    from tsmrpm_bench.engines import import_quietly
+
+    import_quietly()
     on_term = _raise_on_sigterm()
     try:
         return args.handler(args)

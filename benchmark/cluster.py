@@ -28,8 +28,9 @@ INSTALL_HINT = (
     "--executor dask needs Dask's distributed scheduler, which is not installed: "
     "pip install 'tsmrpm[bench,dask]' (or pip install 'dask[distributed]')"
 )
-# The packages whose versions make rows differ: a worker must have the client's.
-_PINNED = ("tsmrpm", "numpy", "scipy", "pybullet")
+# The packages whose versions make rows differ (with the engines'): a worker must have the
+# client's.
+_PINNED = ("tsmrpm", "numpy", "scipy")
 
 
 class ClusterError(UserError, RuntimeError):
@@ -163,8 +164,10 @@ def _check_workers(client, address: str | None, timeout_s: float) -> int:
 
 def package_versions() -> dict[str, str]:
     """The versions of the packages rows depend on, in this process."""
+    from tsmrpm_bench.engines import packages
+
     versions = {}
-    for package in _PINNED:
+    for package in (*_PINNED, *packages()):
         try:
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:

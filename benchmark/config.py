@@ -4,14 +4,18 @@ A config has the sections below; every key is optional and defaults to the paper
 
 ```toml
 [run]            task, methods, seed, trials (a subset of trial ids), plugins (modules or
-                 Python files, relative to the config, that register methods or tasks)
+                 Python files, relative to the config, that register plug-ins)
 [grid]           p0_x_m, p0_y_m, theta0_deg, l0_m, theta_c_deg: a list, or {start, stop, step}
 [demonstration]  frames
-[observation]    noise_std_m, drop_fraction; or model = "camera" with depth_noise, voxel_m
-                 and [observation.camera] placement ("overhead", "oblique"; or position and
-                 target, in the root frame), width, height, fov_deg
+[observation]    model (a registered observation model; default the task's) and its
+                 settings, which the model parses: the nodes' noise_std_m and drop_fraction;
+                 the camera's depth_noise, voxel_m and [observation.camera] placement
+                 ("overhead", "oblique"; or position and target, in the root frame), width,
+                 height, fov_deg
 [registration]   the fields of tsmrpm.RPMConfig
-[simulation]     the fields of sim.config.SimConfig; [simulation.rope] those of RopeConfig
+[simulation]     the fields of sim.config.SimConfig (engine: a registered engine, default
+                 pybullet); [simulation.rope] those of RopeConfig
+[task]           the task's own fields (its `settings_of`), set, not swept
 [methods.NAME]   a method's own fields (e.g. [methods.tps-rpm] anchored = true)
 ```
 
@@ -38,14 +42,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tsmrpm_bench.camera import CameraObservation
+from tsmrpm_bench.engines import DEFAULT_ENGINE, ENGINES
 from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.grid import StateGrid
 from tsmrpm_bench.methods import METHODS
+from tsmrpm_bench.paper import table as paper
 from tsmrpm_bench.plugins import PluginError, hook, load_plugins
-from tsmrpm_bench.records import NodeObservation, Trial
+from tsmrpm_bench.records import OBSERVATIONS, Trial
 from tsmrpm_bench.sim.config import RopeConfig, SimConfig
-from tsmrpm_bench.tasks import TASKS, RopeTask
+from tsmrpm_bench.tasks import TASKS, RopeTask, Task, configured_task
 
 from tsmrpm import RPMConfig
 
@@ -58,7 +63,6 @@ class ConfigError(UserError, ValueError):
 MAX_AXIS_VALUES = 10_000  # values of one grid axis
 MAX_GRID_STATES = 1_000_000  # states of the grid (the paper's has 7350): days on one machine
 MAX_DEMO_FRAMES = 1_000  # frames of the demonstration (the paper's has 10)
-MAX_NOISE_STD_M = 0.1  # a quarter of the paper's rope: beyond it nothing of the rope is seen
 WORKSPACE_HALF_WIDTH_M = 0.5  # P0 lies in the table's 1.0 m x 1.0 m workspace (assets/table)
 MAX_SEED = 2**63 - 1
 MAX_SETTINGS = 1_000  # combinations of swept settings
@@ -72,18 +76,19 @@ class BenchConfig:
     """A validated benchmark config (see the module docstring for the file format). It holds
     plain data (names and settings); `trial` makes the frozen trial records."""
 
-    task: str = "straighten"
-    methods: tuple[str, ...] = ("tps-rpm", "tsm-rpm")
+    task: str = paper.TASK
+    methods: tuple[str, ...] = paper.METHODS
     seed: int = 0
     trials: tuple[int, ...] | None = None
     plugins: tuple[str, ...] = ()
     grid: StateGrid = field(default_factory=StateGrid)
     demo_frames: int = 10
-    observation: Any = field(default_factory=NodeObservation)
+    observation: Any = field(default_factory=lambda: TASKS.get(paper.TASK).observation_model())
     registration: RPMConfig = field(default_factory=RPMConfig)
     simulation: SimConfig = field(default_factory=SimConfig)
     method_settings: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     sweep: tuple[tuple[str, tuple[Any, ...]], ...] = ()
+    task_settings: tuple[tuple[str, Any], ...] = ()
 
     # A sweep lists settings ("observation.noise_std_m", "registration.lam0",
     # "methods.tps-rpm.anchored", ...) with their values; the fields above hold each swept
@@ -92,9 +97,20 @@ class BenchConfig:
     # is its state's index (for the paper's tasks, in the grid).
 
     # The config is frozen: what derives from it is computed once (every row asks for it),
-    # and not pickled: a worker derives it again once it has loaded the run's plug-ins.
+    # and not pickled: a worker derives it again once it has loaded the run's plug-ins. The
+    # observation model travels as its name and settings, since a plug-in file's class cannot
+    # be unpickled before its plug-in is loaded.
     def __getstate__(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k not in ("settings", "states")}
+        state = {k: v for k, v in self.__dict__.items() if k not in ("settings", "states")}
+        model = self.observation
+        fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model)}
+        state["observation"] = (type(model).name, fields)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        load_plugins(state["plugins"])
+        name, fields = state["observation"]
+        self.__dict__.update(state, observation=OBSERVATIONS.get(name)(**fields))
 
     @functools.cached_property
     def settings(self) -> tuple[dict[str, Any], ...]:
@@ -107,7 +123,12 @@ class BenchConfig:
     @functools.cached_property
     def states(self) -> Sequence[Any]:
         """The task's test states, in trial-id order."""
-        return TASKS.get(self.task).states(self.grid, self.seed)
+        return self.task_object.states(self.grid, self.seed)
+
+    @property
+    def task_object(self) -> Task:
+        """The task, with its ``[task]`` settings."""
+        return configured_task(self.task, self.task_settings)
 
     def trial_count(self) -> int:
         """Trials of the whole config: states times setting combinations."""
@@ -144,6 +165,7 @@ class BenchConfig:
             measure=self.registration,
             simulation=self.simulation,
             config_id=self.fingerprint(),
+            task_settings=self.task_settings,
         )
 
     def method(
@@ -172,13 +194,12 @@ class BenchConfig:
         data.update(data.pop("observation"))
         model = type(self.observation)
         if model is not TASKS.get(self.task).observation_model:
-            if model not in _MODEL_NAMES:
-                raise ValueError(f"Expected an observation model of {list(OBSERVATION_MODELS)}, "
-                                 f"got {model.__name__}.")  # fmt: skip
-            data["observation_model"] = _MODEL_NAMES[model]
-        for optional in ("method_settings", "sweep"):
+            data["observation_model"] = model.name
+        for optional in ("method_settings", "sweep", "task_settings"):
             if not data[optional]:
                 del data[optional]
+        if data["simulation"]["engine"] == DEFAULT_ENGINE:  # as configs before engines had it
+            del data["simulation"]["engine"]
         return data
 
     def fingerprint(self) -> str:
@@ -204,12 +225,7 @@ class BenchConfig:
         for name in ("root_arm_base", "free_arm_base"):
             simulation[name] = tuple(simulation[name])
         named = data.get("observation_model")
-        if named is not None and named not in OBSERVATION_MODELS:
-            raise ValueError(
-                f"Expected `observation_model` among {', '.join(OBSERVATION_MODELS)}, got "
-                f"{named!r}."
-            )
-        model = OBSERVATION_MODELS[named] if named else TASKS.get(data["task"]).observation_model
+        model = OBSERVATIONS.get(named) if named else TASKS.get(data["task"]).observation_model
         observation = model(**{f.name: _tupled(data[f.name]) for f in dataclasses.fields(model)
                                if f.name in data})  # fmt: skip
         return cls(
@@ -231,6 +247,7 @@ class BenchConfig:
                 (key, tuple(_deep_tupled(v) for v in values))
                 for key, values in data.get("sweep", ())
             ),
+            task_settings=tuple((key, value) for key, value in data.get("task_settings", ())),
         )
 
 
@@ -244,19 +261,15 @@ def _deep_tupled(value):
     return tuple(_deep_tupled(v) for v in value) if isinstance(value, list) else value
 
 
-# The observation models a config may name ([observation] model = ...).
-OBSERVATION_MODELS: dict[str, type] = {"nodes": NodeObservation, "camera": CameraObservation}
-_MODEL_NAMES = {model: name for name, model in OBSERVATION_MODELS.items()}
-_CAMERA_KEYS = {"placement", "width", "height", "fov_deg", "position", "target"}
-
 _SECTIONS = {
     "run": {"task", "methods", "seed", "trials", "plugins"},
     "grid": {"p0_x_m", "p0_y_m", "theta0_deg", "l0_m", "theta_c_deg"},
     "demonstration": {"frames"},
-    "observation": {"model", "noise_std_m", "drop_fraction", "depth_noise", "voxel_m", "camera"},
+    "observation": None,  # `model` and the model's settings (checked by the model)
     "registration": {f.name for f in dataclasses.fields(RPMConfig)},
     "simulation": {f.name for f in dataclasses.fields(SimConfig)},
     "methods": None,  # a table per method: its own fields (checked by `_methods`)
+    "task": None,  # the task's own fields (checked by the task's `settings_of`)
 }
 
 
@@ -279,11 +292,12 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
     _check_keys(data, source)
     plugins = _plugins(data.get("run", {}), source, base or Path.cwd())
     run = _run(data.get("run", {}), source)
-    task = TASKS.get(run.get("task", BenchConfig.task))
+    task_settings = _task_settings(data.get("task", {}), run.get("task", BenchConfig.task), source)
+    task = configured_task(run.get("task", BenchConfig.task), task_settings)
     simulation = _simulation(data.get("simulation", {}), source, task_simulation(task))
     grid = _grid(data.get("grid", {}), source, simulation.rope.length_m)
     sweep: list = []
-    model, table = _observation_model(data.get("observation", {}), source)
+    model, table = _observation_model(data.get("observation", {}), source, task)
     observation = _swept("observation", table, source, sweep, model)
     registration = _swept("registration", data.get("registration", {}), source, sweep)
     method_settings = _methods(
@@ -299,6 +313,7 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
         simulation=simulation,
         method_settings=method_settings,
         sweep=tuple(sweep),
+        task_settings=task_settings,
     )
     states = len(config.states)
     if config.trials is not None and max(config.trials) >= states:
@@ -323,7 +338,7 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
     return config
 
 
-def _swept(section: str, table: dict, source: str, sweep: list, model=NodeObservation) -> dict:
+def _swept(section: str, table: dict, source: str, sweep: list, model=None) -> dict:
     """`table` with each swept setting replaced by its first value; the sweeps of several
     values, each value checked on its own, appended to `sweep` as ("section.key", values)."""
     lists = _list_valued(RPMConfig()) if section == "registration" else set()
@@ -484,6 +499,24 @@ def with_settings(method: Any, settings: dict[str, Any]) -> Any:
     return dataclasses.replace(method, **values) if values else method
 
 
+def _task_settings(table: dict, name: str, source: str) -> tuple[tuple[str, Any], ...]:
+    """The [task] table: the task's own settings (`settings_of`), set, not swept (its
+    demonstration is recorded once per run)."""
+    task = TASKS.get(name)
+    for key, value in table.items():
+        if _sweep_values(value, False, source, f"task.{key}") is not None:
+            raise ConfigError(
+                f"{source}: task.{key} lists several values; a task's settings are set, not "
+                "swept (its demonstration is recorded once per run): one config per value"
+            )
+    try:
+        settings = hook(task, "settings_of", RopeTask)(table)
+        hook(task, "configured", RopeTask)(settings)
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"{source}: {error}") from None
+    return tuple(sorted(settings.items()))
+
+
 def _check_keys(data: dict, source: str) -> None:
     for section, values in data.items():
         if section not in _SECTIONS:
@@ -548,112 +581,57 @@ def _demonstration(demo: dict, source: str) -> dict[str, Any]:
     return {"demo_frames": frames}
 
 
-def _observation_model(table: dict, source: str) -> tuple[type, dict]:
-    """The [observation] model and its settings, flat: [observation.camera]'s keys as the
-    camera model's fields (its `placement` as `camera`, `position` and `target` as tuples)."""
+def _observation_model(table: dict, source: str, task) -> tuple[type, dict]:
+    """The [observation] model (default the task's) and its settings as the model's fields
+    (`settings_of`)."""
     table = dict(table)
-    name = table.pop("model", "nodes")
-    if name not in OBSERVATION_MODELS:
+    name = table.pop("model", None)
+    if name is None:
+        model = task.observation_model
+    elif name not in OBSERVATIONS.names():
         raise ConfigError(
-            f"{source}: observation.model must be one of {', '.join(OBSERVATION_MODELS)}, "
+            f"{source}: observation.model must be one of {', '.join(OBSERVATIONS.names())}, "
             f"got {name!r}"
         )
-    model = OBSERVATION_MODELS[name]
-    fields = {f.name for f in dataclasses.fields(model)}
-    camera = table.pop("camera", None)
-    if camera is not None:
-        if model is not CameraObservation:
-            raise ConfigError(f"{source}: [observation.camera] needs observation.model = 'camera'")
-        if not isinstance(camera, dict):
-            raise ConfigError(
-                f"{source}: observation.camera must be a table, [observation.camera], of "
-                f"{', '.join(sorted(_CAMERA_KEYS))}"
-            )
-        for key, value in camera.items():
-            if key not in _CAMERA_KEYS:
-                raise ConfigError(f"{source}: unknown key '{key}' in [observation.camera]")
-            if key in ("position", "target"):
-                if not (isinstance(value, list) and len(value) == 3
-                        and all(_is_number(v) for v in value)):  # fmt: skip
-                    raise ConfigError(
-                        f"{source}: observation.camera.{key} must be [x, y, z] in metres"
-                    )
-                value = tuple(float(v) for v in value)
-            table["camera" if key == "placement" else key] = value
-        if "position" in table and "camera" not in table:
-            table["camera"] = "custom"
-    for key in table:
-        if key not in fields:
-            raise ConfigError(
-                f"{source}: observation.{key} is not a setting of the {name} observation "
-                f"(its settings: {', '.join(sorted(fields))})"
-            )
-    return model, table
+    else:
+        model = OBSERVATIONS.get(name)
+    try:
+        return model, model.settings_of(table)
+    except ValueError as error:
+        others = [other.name for other in map(OBSERVATIONS.get, OBSERVATIONS.names())
+                  if other is not model and _knows(other, table)]  # fmt: skip
+        hint = f"; [observation] needs observation.model = '{others[0]}'" if others else ""
+        raise ConfigError(f"{source}: {error}{hint}") from None
 
 
-# The camera model's settings: their types, and where a config sets them.
-_CAMERA_TYPES: dict[str, tuple[type, str]] = {
-    "camera": (str, "observation.camera.placement"),
-    "width": (int, "observation.camera.width"),
-    "height": (int, "observation.camera.height"),
-    "fov_deg": (float, "observation.camera.fov_deg"),
-    "depth_noise": (bool, "observation.depth_noise"),
-    "voxel_m": (float, "observation.voxel_m"),
-}
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+def _knows(model, table: dict) -> bool:
+    """Whether the observation `model` takes every key of `table`."""
+    try:
+        model.settings_of(table)
+    except ValueError:
+        return False
+    return True
 
 
 def _model_settings(model, table: dict, source: str):
-    """The observation model with `table`'s settings; ConfigError naming the one that is
-    out of range or of the wrong type."""
-    if model is NodeObservation:
-        return NodeObservation(**_observation(table, source))
-    for key, value in table.items():
-        if key not in _CAMERA_TYPES:
-            continue  # position and target: checked as they are read
-        kind, name = _CAMERA_TYPES[key]
-        wrong = (
-            (kind is bool and not isinstance(value, bool))
-            or (kind is int and (isinstance(value, bool) or not isinstance(value, int)))
-            or (kind is float and not _is_number(value))
-            or (kind is str and not isinstance(value, str))
-        )
-        if wrong:
-            expected = {bool: "true or false", int: "an integer", float: "a number", str: "a name"}
-            raise ConfigError(f"{source}: {name} must be {expected[kind]}, got {value!r}")
+    """The observation model with `table`'s settings (`configured`); ConfigError naming the
+    one that is out of range or of the wrong type."""
     try:
-        return model(**table)
+        return model.configured(table)
     except (TypeError, ValueError) as error:
-        raise ConfigError(f"{source}: [observation]: {error}") from None
+        raise ConfigError(f"{source}: {error}") from None
 
 
-def _observation(observation: dict, source: str) -> dict[str, Any]:
-    settings: dict[str, Any] = {}
-    if "noise_std_m" in observation:
-        settings["noise_std_m"] = _number(
-            observation["noise_std_m"], source, "observation.noise_std_m", 0.0, MAX_NOISE_STD_M
-        )
-    if "drop_fraction" in observation:
-        fraction = _number(observation["drop_fraction"], source, "observation.drop_fraction", 0.0)
-        if fraction >= 1.0:
-            raise ConfigError(
-                f"{source}: observation.drop_fraction must be below 1, got {fraction}"
-            )
-        settings["drop_fraction"] = fraction
-    return settings
-
-
-def task_simulation(task: object) -> SimConfig:
+def task_simulation(task: Task) -> SimConfig:
     """The task's own rope and layout (its `simulation`)."""
-    return hook(task, "simulation", RopeTask)
+    return task.simulation
 
 
 def _simulation(table: dict, source: str, defaults: SimConfig) -> SimConfig:
     """``[simulation]`` over the task's `defaults`."""
     simulation = dict(table)
+    if "engine" in simulation:
+        _choice(simulation["engine"], tuple(ENGINES.names()), source, "simulation.engine")
     rope = simulation.pop("rope", {})
     if not isinstance(rope, dict):
         raise ConfigError(f"{source}: [simulation.rope] must be a table")

@@ -33,6 +33,7 @@ point in the group ``tsmrpm_bench.methods``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from tsmrpm_bench.methods import (
     MethodDefaults,
@@ -102,6 +103,7 @@ class TsmCpd(MethodDefaults):
     name: str = "tsm-cpd"
     label: str = "TSM-CPD"
     config: CPDConfig = CPDConfig()
+    plans_on_traced_rope: ClassVar[bool] = True
 
     def registration(self) -> CPDRequest:
         return CPDRequest(self.config)

@@ -11,18 +11,21 @@ import json
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
 
+from tsmrpm_bench.engines import Scene, open_scene
 from tsmrpm_bench.records import Demonstration, DemonstrationError, DemoStep
 from tsmrpm_bench.run_folder import demonstration_file
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.execute import Run
-from tsmrpm_bench.sim.scene import Scene
-from tsmrpm_bench.tasks import TASKS
+from tsmrpm_bench.tasks import TASKS, Task
 
 
-def record(task_name: str, frames: int, scene: Scene) -> Demonstration:
-    """Perform the task's teacher on its training rope in `scene`, step by step; RuntimeError
-    if a step fails, severs the rope or misses a waypoint."""
-    config, task = scene.config, TASKS.get(task_name)
+def record(task: str | Task, frames: int, scene: Scene) -> Demonstration:
+    """Perform the task's teacher (a task or a registered one's name) on its training rope in
+    `scene`, step by step; RuntimeError if a step fails, severs the rope or misses a
+    waypoint."""
+    config = scene.config
+    task = TASKS.get(task) if isinstance(task, str) else task
+    task_name = task.name
     state = task.training_state
     nodes = state.nodes(config.rope.length_m, config.rope.segments)
     steps = task.teacher(frames, config)
@@ -54,13 +57,14 @@ def record(task_name: str, frames: int, scene: Scene) -> Demonstration:
     return Demonstration(task=task_name, steps=tuple(recorded))
 
 
-def load_or_record(folder: Path, task: str, frames: int, config: SimConfig) -> Demonstration:
-    """The demonstration saved in `folder` (OUT/demos) if it was recorded with these settings;
-    recorded and saved otherwise. A saved one with other settings is an error."""
-    path = demonstration_file(folder, task)
-    owner = TASKS.get(task)
+def load_or_record(folder: Path, task: str | Task, frames: int, config: SimConfig) -> Demonstration:
+    """The demonstration saved in `folder` (OUT/demos) if it was recorded with these settings
+    (the task's, a task or a registered one's name); recorded and saved otherwise. A saved
+    one with other settings is an error."""
+    owner = TASKS.get(task) if isinstance(task, str) else task
+    path = demonstration_file(folder, owner.name)
     task_settings = asdict(owner) if is_dataclass(owner) else repr(owner)
-    settings = {"task": task, "task_settings": task_settings, "frames": frames}
+    settings = {"task": owner.name, "task_settings": task_settings, "frames": frames}
     settings["simulation"] = asdict(config)
     settings = json.loads(json.dumps(settings))
     if path.exists():
@@ -71,7 +75,7 @@ def load_or_record(folder: Path, task: str, frames: int, config: SimConfig) -> D
                 "output folder or delete it."
             )
         return demo
-    with Scene(config) as scene:
-        demo = record(task, frames, scene)
+    with open_scene(config) as scene:
+        demo = record(owner, frames, scene)
     demo.save(path, settings)
     return demo

@@ -45,8 +45,8 @@ from gymnasium import spaces
 from tsmrpm_bench.camera import CameraObservation, Unobserved
 from tsmrpm_bench.config import BenchConfig, load_config
 from tsmrpm_bench.demonstration import load_or_record, record
-from tsmrpm_bench.methods import Method, MethodDefaults, make_plans
-from tsmrpm_bench.plugins import hook, load_plugins
+from tsmrpm_bench.methods import Method, make_plans
+from tsmrpm_bench.plugins import load_plugins
 from tsmrpm_bench.records import (
     Demonstration,
     NodeObservation,
@@ -60,7 +60,7 @@ from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.execute import Run
 from tsmrpm_bench.sim.records import Grasp, Motion, Step, root_frame
 from tsmrpm_bench.sim.scene import Scene
-from tsmrpm_bench.tasks import TASKS, RopeTask, to_root_frame
+from tsmrpm_bench.tasks import TASKS, to_root_frame
 from tsmrpm_bench.trial import (
     TrialOutcome,
     TrialRecorder,
@@ -428,7 +428,7 @@ class RopeEnv(gymnasium.Env):
 
     def _final_reward(self) -> float:
         assert self.outcome is not None
-        return float(hook(self.task, "reward", RopeTask)(self.outcome.row))
+        return float(self.task.reward(self.outcome.row))
 
     def _transition(
         self, reward: float, terminated: bool, truncated: bool
@@ -562,7 +562,7 @@ class MethodPolicy:
         env, index = self.env, len(self.plans)
         if self._first is None:
             self._first = env.observed
-        once = hook(self.method, "observes_once", MethodDefaults)
+        once = self.method.observes_once
         observed = self._first if once else env.observed
         with threadpool_limits(1):  # as the sweep's workers plan
             planned = make_plans((self.method,), env.demo, index, observed.observation)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
-from typing import Any, Protocol, TypeVar, runtime_checkable
+from typing import Any, ClassVar, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 from tsmrpm_bench.plugins import Registry, hook
@@ -91,16 +91,41 @@ class Method(Protocol[RegistrationT]):
         """Whether it plans every step from the first observation (else from the rope as it
         lies before each step)."""
 
+    def registration_for(self, observation: Observation) -> Request[RegistrationT] | None:
+        """The registration it plans `observation` from: where that depends on what was seen
+        (a rope traced in a cloud), else its `registration()`."""
+
+    @property
+    def plans_on_traced_rope(self) -> bool:
+        """Whether it plans from the rope traced in a cloud (else from the cloud itself)."""
+
+    @property
+    def registers_twice_on_noise(self) -> bool:
+        """Whether it registers a second time where noise or dropped points make the observed
+        curve differ from the rope of known length (the report says its time holds both)."""
+
 
 class MethodDefaults:
-    """The defaults of a method's hooks: it plans each step from the rope as it lies then."""
+    """The defaults of a method's hooks: it plans each step from the rope as it lies then,
+    from its one `registration()`, on the observed points."""
 
     observes_once: bool = False
+    plans_on_traced_rope: ClassVar[bool] = False
+
+    @property
+    def registers_twice_on_noise(self) -> bool:
+        return False
+
+    def registration_for(self, observation: Observation) -> Any:
+        return self.registration()  # type: ignore[attr-defined]
 
 
 # What a method must have; the other hooks of `Method` have `MethodDefaults`' defaults.
-REQUIRED_HOOKS = ("name", "label", "registration", "plan")
-DECLARED_HOOKS = ("observes_once",)
+REQUIRED_HOOKS = ("name", "label", "registration", "plan", "observes_once")
+# Declared in version 0.7: a method without them runs on `MethodDefaults`' with a warning.
+DECLARED_HOOKS = (
+    "registration_for", "plans_on_traced_rope", "registers_twice_on_noise"
+)  # fmt: skip
 
 METHODS: Registry[Method[Any]] = Registry("method")
 MethodT = TypeVar("MethodT", bound=Method[Any])
@@ -110,14 +135,17 @@ RequestT = TypeVar("RequestT")
 def register_method(method: MethodT) -> MethodT:
     """Make `method` available by its name (to configs, `show` and the report)."""
     old_form = _protocol_of_0_2(method)
-    if old_form or not all(hasattr(method, name) for name in REQUIRED_HOOKS):
+    missing = [name for name in REQUIRED_HOOKS if not hasattr(method, name)]
+    if old_form or missing:
+        lacking = f", which lacks {', '.join(f'`{name}`' for name in missing)}" if missing else ""
         raise TypeError(
-            "Expected a method with `name`, `label`, `registration()` and `plan(demonstration, "
-            f"step, observation, registration)` returning a Plan, got {type(method)!r}"
-            + (f", which {old_form}" if old_form else "")
+            "Expected a method with `name`, `label`, `registration()`, `plan(demonstration, "
+            "step, observation, registration)` returning a Plan and `observes_once` (subclass "
+            f"tsmrpm_bench.methods.MethodDefaults for its default), got {type(method)!r}"
+            + (f", which {old_form}" if old_form else lacking)
             + "."
         )
-    for name in DECLARED_HOOKS:  # a method of 0.5 without them: a DeprecationWarning, once
+    for name in DECLARED_HOOKS:  # a method of 0.6 without them: a DeprecationWarning, once
         hook(method, name, MethodDefaults)
     METHODS.register(method)
     return method
@@ -196,11 +224,8 @@ def make_plans(
 
 
 def requested(method: Method[Any], observation: Observation) -> Request[Any] | None:
-    """The registration `method` plans `observation` from: its `registration_for(observation)`
-    where it has one (a method whose registration depends on what was seen), else its
-    `registration()`."""
-    chooser = getattr(method, "registration_for", None)
-    return chooser(observation) if chooser is not None else method.registration()
+    """The registration `method` plans `observation` from (its `registration_for`)."""
+    return hook(method, "registration_for", MethodDefaults)(observation)
 
 
 def unless_traced(request: RequestT | None, observation: Observation) -> RequestT | None:
@@ -333,6 +358,11 @@ class TsmRpm(MethodDefaults):
     variant: str = "cartesian"  # "cartesian" (Eq. 13, shares TPS-RPM's registration) or "tangent"
     known_length: bool = True
     rpm: RPMConfig = RPMConfig()
+    plans_on_traced_rope: ClassVar[bool] = True
+
+    @property
+    def registers_twice_on_noise(self) -> bool:
+        return self.known_length and self.registration() is not None
 
     def __post_init__(self):
         if self.variant not in ("cartesian", "tangent"):

@@ -1,13 +1,14 @@
-"""Registries of the benchmark's methods and tasks, and the plug-ins that add to them.
+"""Registries of the benchmark's plug-in kinds (methods, tasks, observation models and
+simulation engines), and the plug-ins that add to them.
 
 Built-ins and plug-ins are found the same way, by name. The built-ins are the modules of
 `BUILT_INS`, imported on a registry's first lookup, with no install metadata. A plug-in is a
 module that registers its objects when imported (``register_method(MyMethod())``); it is
 found through
 
-- the entry point groups ``tsmrpm_bench.methods`` and ``tsmrpm_bench.tasks`` of an installed
-  distribution (an entry point naming a module, which registers on import, or a method or
-  task object to register), or
+- the entry point groups ``tsmrpm_bench.methods``, ``tsmrpm_bench.tasks``,
+  ``tsmrpm_bench.observations`` and ``tsmrpm_bench.engines`` of an installed distribution (an
+  entry point naming a module, which registers on import, or an object to register), or
 - a config's ``[run] plugins``: module names (``my_lab.methods``) or paths of Python files
   (relative to the config file), imported before the config's names are checked.
 """
@@ -27,11 +28,14 @@ from typing import Generic, TypeVar
 
 from tsmrpm_bench.errors import UserError
 
-ENTRY_POINT_GROUPS = {"method": "tsmrpm_bench.methods", "task": "tsmrpm_bench.tasks"}
+KINDS = ("method", "task", "observation", "engine")
+ENTRY_POINT_GROUPS = {kind: f"tsmrpm_bench.{kind}s" for kind in KINDS}
 # The modules that register the built-ins of each kind, in the order their names are listed.
 BUILT_INS = {
     "method": ("tsmrpm_bench.methods", "tsmrpm_bench.cpd_methods"),
-    "task": ("tsmrpm_bench.tasks", "tsmrpm_bench.loop"),
+    "task": ("tsmrpm_bench.paper", "tsmrpm_bench.loop"),
+    "observation": ("tsmrpm_bench.records", "tsmrpm_bench.camera"),
+    "engine": ("tsmrpm_bench.engines",),
 }
 
 Item = TypeVar("Item")
@@ -136,8 +140,9 @@ _WARNED: set[tuple[type, str]] = set()
 
 def hook(item: object, name: str, defaults: type):
     """`item`'s hook `name`, as its kind's protocol declares it. A plug-in written before the
-    hook was declared may lack it: it then gets the default of `defaults` (the kind's base
-    class), with a DeprecationWarning naming that base, until version 0.7 requires it."""
+    hook was declared (in version 0.7) may lack it: it then gets the default of `defaults`
+    (the kind's base class), with a DeprecationWarning naming that base, until version 0.8
+    requires it."""
     try:
         return getattr(item, name)
     except AttributeError:
@@ -146,8 +151,8 @@ def hook(item: object, name: str, defaults: type):
     if (kind, name) not in _WARNED:
         _WARNED.add((kind, name))
         warnings.warn(
-            f"{kind.__qualname__} lacks the hook `{name}`, which version 0.6 declares: subclass "
-            f"{defaults.__module__}.{defaults.__qualname__}, or declare it; until version 0.7 "
+            f"{kind.__qualname__} lacks the hook `{name}`, which version 0.7 declares: subclass "
+            f"{defaults.__module__}.{defaults.__qualname__}, or declare it; until version 0.8 "
             "its default is used.",
             DeprecationWarning,
             stacklevel=3,

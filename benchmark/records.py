@@ -17,12 +17,14 @@ import traceback
 import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
+from dataclasses import fields as dataclass_fields
 from enum import StrEnum
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
 from tsmrpm_bench.errors import UserError
+from tsmrpm_bench.plugins import Registry
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.records import Execution, Grasp, Motion, Step
 
@@ -76,6 +78,8 @@ class Column:
         ... in this unit.
     digits : int
         Decimals shown.
+    optional : bool
+        Whether rows of an older format may lack it (the report then leaves it out).
     """
 
     name: str
@@ -86,6 +90,7 @@ class Column:
     scale: float = 1.0
     unit: str = ""
     digits: int = 3
+    optional: bool = False
 
     def __post_init__(self):
         if self.kind not in ("float", "int", "bool", "str"):
@@ -160,13 +165,14 @@ class Observed:
 
 
 class ObservationModel(Protocol):
-    """The protocol of an observation model (`NodeObservation` is the default): a
-    frozen dataclass whose fields are its settings (the config's ``[observation]``), which
-    subclasses `ObservationDefaults` for the hooks it need not set. A model that sees the
-    scene (the camera) declares ``needs_scene = True`` and takes ``scene=`` in `observe`
+    """The protocol of an observation model (`ObservationDefaults` gives the defaults): a
+    frozen dataclass whose fields are its settings (the config's ``[observation]``, with
+    ``model = NAME``), registered by `register_observation`. A model that sees the scene (the
+    camera) declares ``needs_scene = True`` and takes ``scene=`` in `observe`
     (`trial.observe` passes it); `measured` are the columns of what it measures of itself."""
 
     __dataclass_fields__: ClassVar[dict[str, Any]]
+    name: ClassVar[str]  # the config's `model`
     columns: ClassVar[tuple[Column, ...]]  # its settings' columns, in every row
     needs_scene: ClassVar[bool]
     measured: ClassVar[tuple[Column, ...]]
@@ -180,13 +186,97 @@ class ObservationModel(Protocol):
     ) -> Observed:
         """Observe the rope lying at `nodes` (N + 1, D); the root is seen exactly."""
 
+    @classmethod
+    def settings_of(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """The config's ``[observation]`` table (less `model`) as the model's fields, each
+        value as written (a swept one too); ValueError naming a key it does not know."""
+
+    @classmethod
+    def configured(cls, settings: dict[str, Any]) -> Any:
+        """The model with `settings` (one value each); ValueError naming the setting that is
+        of the wrong type or out of range."""
+
+    def registration_note(self, methods: Sequence[Any]) -> str:
+        """What the report says of the methods' registrations under this model ("" for the
+        general note, from the methods' requests)."""
+
+    def report_figures(self, trials: Any, config: Any, demo: Any, folder: Path) -> Any:
+        """The report's figures of this observation, as `report.Figures`."""
+
 
 class ObservationDefaults:
-    """The defaults of an observation model's hooks: it does not see the scene, and measures
-    nothing of itself."""
+    """The defaults of an observation model's hooks: it does not see the scene, measures
+    nothing of itself, its config table is its fields, and the report says nothing of it."""
 
     needs_scene: ClassVar[bool] = False
     measured: ClassVar[tuple[Column, ...]] = ()
+
+    @classmethod
+    def settings_of(cls, table: dict[str, Any]) -> dict[str, Any]:
+        fields = {f.name for f in dataclass_fields(cls)}  # type: ignore[arg-type]
+        for key in table:
+            if key not in fields:
+                raise ValueError(
+                    f"observation.{key} is not a setting of the {cls.name} observation (its "  # type: ignore[attr-defined]
+                    f"settings: {', '.join(sorted(fields))})"
+                )
+        return dict(table)
+
+    @classmethod
+    def configured(cls, settings: dict[str, Any]) -> Any:
+        defaults = cls()
+        for key, value in settings.items():
+            if (expected := expected_type(getattr(defaults, key), value)) is not None:
+                raise ValueError(f"observation.{key} must be {expected}, got {value!r}")
+        try:
+            return cls(**settings)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"[observation]: {error}") from None
+
+    def registration_note(self, methods: Sequence[Any]) -> str:
+        return ""
+
+    def report_figures(self, trials: Any, config: Any, demo: Any, folder: Path) -> Any:
+        return None
+
+
+def expected_type(default: Any, value: Any) -> str | None:
+    """What a setting whose default is `default` must be, where `value` is not that; None
+    where it is (a default of None takes anything: the model checks it)."""
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if isinstance(default, bool):
+        return None if isinstance(value, bool) else "true or false"
+    if isinstance(default, int):
+        return None if number and isinstance(value, int) else "an integer"
+    if isinstance(default, float):
+        return None if number else "a number"
+    if isinstance(default, str):
+        return None if isinstance(value, str) else "a name"
+    return None
+
+
+# A quarter of the paper's rope: beyond it nothing of the rope is seen.
+MAX_NOISE_STD_M = 0.1
+
+OBSERVATIONS: Registry[type[ObservationModel]] = Registry("observation")
+
+
+# An observation model's hooks (the kind is new in version 0.7: all are required, and
+# `ObservationDefaults` gives all but these three).
+OBSERVATION_HOOKS = ("name", "columns", "observe", "needs_scene", "measured", "settings_of",
+                     "configured", "registration_note", "report_figures")  # fmt: skip
+
+
+def register_observation(model: type[ObservationModel]) -> type[ObservationModel]:
+    """Make the observation model `model` (a class) available to configs by its `name`."""
+    missing = [name for name in OBSERVATION_HOOKS if not hasattr(model, name)]
+    if missing or not isinstance(model, type):
+        raise TypeError(
+            "Expected an observation model class with `name`, `columns` and `observe`, "
+            "subclassing tsmrpm_bench.records.ObservationDefaults for the other hooks, got "
+            f"{model!r}" + (f", which lacks {', '.join(missing)}." if missing else ".")
+        )
+    return OBSERVATIONS.register(model)
 
 
 @dataclass(frozen=True)
@@ -203,6 +293,7 @@ class NodeObservation(ObservationDefaults):
 
     noise_std_m: float = 0.0
     drop_fraction: float = 0.0
+    name: ClassVar[str] = "nodes"
     # Its settings are columns of every row (a study compares them).
     columns: ClassVar[tuple[Column, ...]] = (
         Column(
@@ -216,10 +307,27 @@ class NodeObservation(ObservationDefaults):
     )
 
     def __post_init__(self):
-        if not 0.0 <= self.noise_std_m <= 0.1:
-            raise ValueError(f"Expected `noise_std_m` in [0, 0.1] m, got {self.noise_std_m}.")
+        if not 0.0 <= self.noise_std_m <= MAX_NOISE_STD_M:
+            noise = self.noise_std_m
+            raise ValueError(f"Expected `noise_std_m` in [0, {MAX_NOISE_STD_M}] m, got {noise}.")
         if not 0.0 <= self.drop_fraction < 1.0:
             raise ValueError(f"Expected `drop_fraction` in [0, 1), got {self.drop_fraction}.")
+
+    @classmethod
+    def configured(cls, settings: dict[str, Any]) -> NodeObservation:
+        for key, value in settings.items():
+            finite = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (finite and np.isfinite(value)):
+                raise ValueError(f"observation.{key} must be a finite number, got {value!r}")
+            if value < 0.0:
+                raise ValueError(f"observation.{key} must be >= 0.0, got {value}")
+        if settings.get("noise_std_m", 0.0) > MAX_NOISE_STD_M:
+            noise = settings["noise_std_m"]
+            raise ValueError(f"observation.noise_std_m must be <= {MAX_NOISE_STD_M}, got {noise}")
+        if settings.get("drop_fraction", 0.0) >= 1.0:
+            fraction = settings["drop_fraction"]
+            raise ValueError(f"observation.drop_fraction must be below 1, got {fraction}")
+        return cls(**{key: float(value) for key, value in settings.items()})
 
     def observe(
         self,
@@ -468,6 +576,8 @@ class Trial:
     simulation : SimConfig
     config_id : str
         The fingerprint of the config (`BenchConfig.fingerprint`).
+    task_settings : tuple of (name, value)
+        The config's ``[task]`` settings of the task's fields (`tasks.task_of`).
     """
 
     trial_id: int
@@ -481,6 +591,7 @@ class Trial:
     measure: RPMConfig = field(default_factory=RPMConfig)
     simulation: SimConfig = field(default_factory=SimConfig)
     config_id: str = ""
+    task_settings: tuple[tuple[str, Any], ...] = ()
 
     def method(self, name: str) -> Any:
         """The trial's method called `name`; KeyError naming the trial's where none is."""
@@ -647,3 +758,6 @@ class Scores:
 
     values: Mapping[str, Any]
     error: str = ""
+
+
+register_observation(NodeObservation)

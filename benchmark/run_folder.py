@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from tsmrpm_bench.errors import UserError
-from tsmrpm_bench.tasks import TASKS, identity, trial_columns
+from tsmrpm_bench.tasks import identity, trial_columns
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -341,7 +341,7 @@ def _foreign(row: dict, config: BenchConfig, fingerprint: str) -> str:
         expected = identity(config.trial(trial_id))
     except (KeyError, TypeError, ValueError):
         return f"trial {row.get('trial_id')!r} is not a trial of this config"
-    for column in trial_columns(TASKS.get(config.task), type(config.observation)):
+    for column in trial_columns(config.task_object, type(config.observation)):
         if column in row and str(expected[column]) != row[column]:
             ours = expected[column]
             return f"trial {trial_id}'s {column} is {row[column]!r}, this config's {ours!r}"
@@ -457,8 +457,10 @@ def trials_frame(path: Path, torn_tail: bool = False) -> pd.DataFrame:
 
 def environment() -> dict:
     """Package versions, git commit and machine: the provenance run.json records."""
+    from tsmrpm_bench.engines import packages
+
     versions = {}
-    for package in ("tsmrpm", "numpy", "scipy", "numba", "pybullet"):
+    for package in ("tsmrpm", "numpy", "scipy", "numba", *packages()):
         try:
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:

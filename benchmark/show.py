@@ -17,9 +17,9 @@ import numpy as np
 from PIL import Image, ImageDraw
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import load_or_record
+from tsmrpm_bench.engines import open_scene
 from tsmrpm_bench.records import Demonstration
 from tsmrpm_bench.sim.render import VIEWS, root_view_target, snapshot
-from tsmrpm_bench.sim.scene import Scene
 from tsmrpm_bench.trial import TrialOutcome, replay
 
 FRAME_EVERY_S = 0.05  # simulated seconds between rendered frames
@@ -76,7 +76,7 @@ def show(
         raise ValueError(f"Expected `view` in {VIEWS}, got {view!r}.")
     if gui and (reason := gui_unavailable()):
         raise RuntimeError(reason)
-    demo = load_or_record(demos, config.task, config.demo_frames, config.simulation)
+    demo = load_or_record(demos, config.task_object, config.demo_frames, config.simulation)
     results, panels = [], []
     for method in methods:
         result, frames = _replay_rendered(
@@ -109,7 +109,7 @@ def _replay_rendered(
     trial = config.trial(trial_id)
     target = root_view_target(trial.state.root_pose, config.simulation.rope.length_m)
     distance = 0.9 if view == "top" else 1.2
-    with Scene(config.simulation, gui=gui) as scene:
+    with open_scene(config.simulation, gui=gui) as scene:
 
         def on_tick() -> None:
             ticks[0] += 1

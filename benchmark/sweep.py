@@ -33,7 +33,7 @@ from tsmrpm_bench.demonstration import load_or_record
 from tsmrpm_bench.errors import UserError
 from tsmrpm_bench.records import Row, Status
 from tsmrpm_bench.run_folder import FolderError, RowLog, RunFolder, environment, writing
-from tsmrpm_bench.tasks import TASKS, columns_of, identity, trial_columns
+from tsmrpm_bench.tasks import columns_of, identity, trial_columns
 from tsmrpm_bench.trial import TrialRunner
 from tsmrpm_bench.workers import exit_with_parent
 
@@ -66,7 +66,7 @@ def write_states(config: BenchConfig, trial_ids: Iterable[int], out: Path) -> Pa
 
 
 def _states_listing(config: BenchConfig, trial_ids: Iterable[int]) -> bytes:
-    columns = ["trial_id", *trial_columns(TASKS.get(config.task), type(config.observation))]
+    columns = ["trial_id", *trial_columns(config.task_object, type(config.observation))]
     text = io.StringIO()
     writer = csv.writer(text)
     writer.writerow(columns)
@@ -149,10 +149,8 @@ def _sweep(
         run.check_resumable(config)
     # A dry run's states.csv of other trials would stand beside rows it does not describe.
     run.drop_states_unless(_states_listing(config, trial_ids))
-    demo = load_or_record(run.demos, config.task, config.demo_frames, config.simulation)
-    columns = [
-        column.name for column in columns_of(TASKS.get(config.task), type(config.observation))
-    ]
+    demo = load_or_record(run.demos, config.task_object, config.demo_frames, config.simulation)
+    columns = [column.name for column in columns_of(config.task_object, type(config.observation))]
     log = run.row_log(columns)  # first, so that a torn last line is gone before counting
     done = _finished_states(run.logged_rows(), config.methods)
     todo = [t for t in trial_ids if t not in done]
@@ -322,7 +320,7 @@ def _describe(error: BaseException) -> str:
 
 
 def _crash_rows(trial_id: int, config: BenchConfig) -> list[Row]:
-    columns = columns_of(TASKS.get(config.task), type(config.observation))
+    columns = columns_of(config.task_object, type(config.observation))
     base = identity(config.trial(trial_id))
     message = (
         "the worker process died running this state, twice (killed from outside, or by the "

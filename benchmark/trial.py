@@ -21,11 +21,11 @@ from typing import Any
 import numpy as np
 from tsmrpm_bench.camera import Unobserved
 from tsmrpm_bench.config import BenchConfig
-from tsmrpm_bench.methods import Method, MethodDefaults, PlannedMethod, make_plans
-from tsmrpm_bench.plugins import hook, load_plugins
+from tsmrpm_bench.engines import Scene, open_scene
+from tsmrpm_bench.methods import Method, PlannedMethod, make_plans
+from tsmrpm_bench.plugins import load_plugins
 from tsmrpm_bench.records import (
     Demonstration,
-    ObservationDefaults,
     Observed,
     Plan,
     Row,
@@ -36,8 +36,7 @@ from tsmrpm_bench.records import (
 )
 from tsmrpm_bench.sim.execute import Run
 from tsmrpm_bench.sim.records import Execution, Grasp, Step
-from tsmrpm_bench.sim.scene import Scene
-from tsmrpm_bench.tasks import TASKS, columns_of, identity
+from tsmrpm_bench.tasks import columns_of, identity, task_of
 
 
 def observe(
@@ -53,7 +52,7 @@ def observe(
     rng = np.random.default_rng(key + ([frame] if frame else []))
     rope = trial.simulation.rope
     model = trial.observation
-    if hook(model, "needs_scene", ObservationDefaults):
+    if model.needs_scene:
         return model.observe(nodes, rng, rope.length_m, trial.state.root_pose, scene=scene)
     return model.observe(nodes, rng, rope.length_m, trial.state.root_pose)
 
@@ -61,8 +60,8 @@ def observe(
 def first_observation(trial: Trial, nodes: np.ndarray, scene: Scene) -> Observed:
     """The observation every method plans the first step from: of the scene as a trial
     starts (the rope on `nodes`, the arms at home) for a model that sees the scene."""
-    if hook(trial.observation, "needs_scene", ObservationDefaults):
-        task = TASKS.get(trial.task)
+    if trial.observation.needs_scene:
+        task = task_of(trial)
         scene.build(nodes, trial.state.root_pose, task.fixtures(nodes, trial.simulation))
     return observe(trial, nodes, 0, scene=scene)
 
@@ -93,7 +92,7 @@ def run_trial(
     """Run `trial` with each of `methods` (default: all of the trial's). A row's `wall_s` is
     its own execution and scores plus an equal share of the first observation and planning."""
     chosen = trial.methods if methods is None else tuple(trial.method(m) for m in methods)
-    task = TASKS.get(trial.task)
+    task = task_of(trial)
     columns = columns_of(task, type(trial.observation))
     base = identity(trial)
     nodes = trial.state.nodes(trial.simulation.rope.length_m, trial.simulation.rope.segments)
@@ -151,7 +150,7 @@ class TrialRecorder:
         registration_s: float | None = 0.0,
     ):
         self.trial, self.demo, self.method = trial, demo, method
-        self.task = TASKS.get(trial.task)
+        self.task = task_of(trial)
         self.columns = columns_of(self.task, type(trial.observation))
         self.base = identity(trial)
         self.observed: list[Observed] = []
@@ -232,7 +231,7 @@ class _MethodTrial(TrialRecorder):
         ended: Execution | None = None
         method = self.method_object
         for index in range(len(self.demo.steps)):
-            if index == 0 or hook(method, "observes_once", MethodDefaults):
+            if index == 0 or method.observes_once:
                 observed = first
             else:
                 assert run is not None  # the first step started it
@@ -338,5 +337,5 @@ class TrialRunner:
             threadpool_limits(1)
             scenes = _PROCESS.scenes = {}
         if trial.simulation not in scenes:
-            scenes[trial.simulation] = Scene(trial.simulation)
+            scenes[trial.simulation] = open_scene(trial.simulation)
         return scenes[trial.simulation]

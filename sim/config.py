@@ -116,6 +116,8 @@ class SimConfig:
 
     Attributes
     ----------
+    engine : str
+        The physics engine that simulates the scene (`tsmrpm_bench.engines`).
     time_step_s : float
         Physics and control tick.
     solver_iterations : int
@@ -145,6 +147,7 @@ class SimConfig:
         A segment faster than this means the simulation has blown up.
     """
 
+    engine: str = "pybullet"
     time_step_s: float = 1.0 / 120.0
     solver_iterations: int = 10
     solver_residual_threshold: float = 1e-4

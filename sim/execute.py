@@ -17,8 +17,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pybullet as p
 from tsmrpm_bench.sim.arm import Arm
+from tsmrpm_bench.sim.engine import Scene
 from tsmrpm_bench.sim.records import Cylinder, Execution, Grasp, Motion, Step, StepRecord
-from tsmrpm_bench.sim.scene import Scene
 
 # Extra ticks allowed at a waypoint for the arm to catch up before it counts as unreachable.
 _CATCH_UP_TICKS = 240

@@ -102,3 +102,31 @@ def test_docs_example_runs(page, index, code, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     name = f"{page.relative_to(ROOT)} example {index}"
     exec(compile(code, name, "exec"), {"__name__": "__docs__"})
+
+
+EXTENDING = DOCS / "extending.md"
+
+
+@pytest.mark.parametrize(
+    "kind",
+    [
+        "tsmrpm_bench.methods:Method",
+        "tsmrpm_bench.tasks:Task",
+        "tsmrpm_bench.records:ObservationModel",
+        "tsmrpm_bench.engines:Engine",
+    ],
+)
+def test_extending_shows_every_hook_of_each_plug_in_kind(kind):
+    import importlib
+    import inspect
+
+    module, name = kind.split(":")
+    protocol = getattr(importlib.import_module(module), name)
+    text = EXTENDING.read_text()
+    hooks = {hook for hook in dir(protocol) if not hook.startswith("_")}
+    hooks |= set(getattr(protocol, "__annotations__", {})) - {"__dataclass_fields__"}
+    missing = sorted(hook for hook in hooks if f" {hook}" not in text and f"`{hook}" not in text)
+    assert not missing, f"docs/extending.md does not show the {name} hooks {missing}"
+    for hook in ("registration", "plan") if name == "Method" else ():
+        parameters = list(inspect.signature(getattr(protocol, hook)).parameters)[1:]
+        assert f"{hook}({', '.join(['self', *parameters])})" in text, hook

@@ -9,7 +9,7 @@ point cloud (trace_rope, polyline_distance) turns a camera's view into the order
 tangent mapping needs; knot_type names the knot a rope ties (trefoil, figure-eight, ...).
 """
 
-__version__ = "0.6.0"
+__version__ = "0.7.0"
 
 from tsmrpm.cpd import CPDConfig, CPDRegistration, CPDTransform, cpd
 from tsmrpm.cpd_transfer import CPDTransfer, cpd_transfer

@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 from tsmrpm_bench.diagnostics.baseline_rpm import baseline_tps_rpm
 from tsmrpm_bench.diagnostics.cloud_quality import NOISE_M, along, rope_length
+from tsmrpm_bench.engines import open_scene
 from tsmrpm_bench.grid import PAPER_GRID, TRAINING_STATE, straightening_demo
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.execute import execute
-from tsmrpm_bench.sim.scene import Scene
 
 from tsmrpm import RPMConfig, tps_rpm, tps_rpm_many, tsm_transfer
 
@@ -84,7 +84,7 @@ def simulation_step_cost(trials: int = 3, config: SimConfig = SimConfig()) -> di
     (`Scene.build` in a scene that has run trials)."""
     demo = straightening_demo()
     per_step, idle_per_step, build = [], [], []
-    with Scene(config) as scene:
+    with open_scene(config) as scene:
         for trial in range(trials):
             state = PAPER_GRID.state(1000 * trial + 123)
             nodes = state.nodes()
@@ -125,7 +125,7 @@ def camera_cost(states: int = 5, placement: str = "overhead") -> dict:
     model = CameraObservation(camera=placement, depth_noise=True)
     rope = config.simulation.rope
     render, trace, paper = [], [], []
-    with tempfile.TemporaryDirectory() as demos, Scene(config.simulation) as scene:
+    with tempfile.TemporaryDirectory() as demos, open_scene(config.simulation) as scene:
         demo = load_or_record(Path(demos), config.task, config.demo_frames, config.simulation)
         ids = np.linspace(0, len(config.states) - 1, states + 1).astype(int)
         for trial_id in ids:  # the first warms the scene and the registration up

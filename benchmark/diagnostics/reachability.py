@@ -11,11 +11,11 @@ from collections.abc import Callable
 
 import numpy as np
 import pandas as pd
+from tsmrpm_bench.engines import open_scene
 from tsmrpm_bench.grid import TRAINING_STATE, RopeState, StateGrid, straightening_demo
 from tsmrpm_bench.sim.arm import HOME
 from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.records import root_frame
-from tsmrpm_bench.sim.scene import Scene
 
 from tsmrpm import stretch_check, tps_transfer, tsm_transfer
 
@@ -54,7 +54,7 @@ def measure(
     `every`: reachable or not, IK error; `progress(done, total)` after each state."""
     demo = straightening_demo()
     rows = []
-    with Scene(config) as scene:
+    with open_scene(config) as scene:
         scene.build(TRAINING_STATE.nodes(), (0.0, 0.0, 0.0))
         arm = scene.free_arm
         trial_ids = range(0, len(grid), every)
@@ -90,7 +90,7 @@ def workspace_coverage(
     axis = np.arange(-radius_m, radius_m + 1e-9, spacing_m)
     points = [(x, y) for x in axis for y in axis if np.hypot(x, y) <= radius_m + 1e-9]
     rows = []
-    with Scene(config) as scene:
+    with open_scene(config) as scene:
         scene.build(TRAINING_STATE.nodes(), (0.0, 0.0, 0.0))
         for x, y in points:
             scene.free_arm.set_joints(HOME)

@@ -113,10 +113,10 @@ def evaluate_observed(config, trial_id: int, scene) -> list[dict]:
 
 def measure_observed(config, trial_ids: list[int]) -> pd.DataFrame:
     """`evaluate_observed` of every trial in `trial_ids`, in order, in one scene."""
-    from tsmrpm_bench.sim.scene import Scene
+    from tsmrpm_bench.engines import open_scene
 
     rows: list[dict] = []
-    with Scene(config.simulation) as scene:
+    with open_scene(config.simulation) as scene:
         for trial_id in trial_ids:
             rows.extend(evaluate_observed(config, trial_id, scene))
     return pd.DataFrame(rows)

@@ -305,3 +305,42 @@ def test_the_cpd_config_covers_every_rope_shape_and_heading_with_four_methods():
     assert config.methods == ("tps-rpm", "tsm-rpm", "cpd", "tsm-cpd")
     assert len(config.grid) == 294 and (config.grid.p0_x_m, config.grid.p0_y_m) == ((0.0,), (0.0,))
     assert config.grid.theta_c_deg == PAPER_GRID.theta_c_deg and config.grid.l0_m == PAPER_GRID.l0_m
+
+
+def test_a_task_table_sets_the_task_s_own_fields():
+    wind = parse_config({"run": {"task": "wind"}, "task": {"shaft_radius_m": 0.03}})
+    assert wind.task_object.shaft_radius_m == 0.03
+    assert wind.task_settings == (("shaft_radius_m", 0.03),)
+    trial = wind.trial(0)
+    nodes = trial.state.nodes(trial.simulation.rope.length_m, trial.simulation.rope.segments)
+    from tsmrpm_bench.tasks import task_of
+
+    assert task_of(trial).fixtures(nodes, trial.simulation)[0].radius_m == 0.03
+    default = parse_config({"run": {"task": "wind"}})
+    assert wind.fingerprint() != default.fingerprint()
+    assert BenchConfig.from_dict(wind.to_dict()) == wind
+    assert "task_settings" not in default.to_dict()  # older configs keep their config_id
+
+
+@pytest.mark.parametrize(
+    ("table", "match"),
+    [
+        ({"shaft_radius": 0.03}, "unknown key 'shaft_radius' in \\[task\\]; the wind task's "
+         "settings are shaft_height_m, shaft_radius_m$"),
+        ({"shaft_radius_m": "wide"}, "task.shaft_radius_m must be a number, got 'wide'"),
+        ({"shaft_radius_m": [0.02, 0.03]}, "task.shaft_radius_m lists several values; a "
+         "task's settings are set, not swept"),
+        ({"training_state": 1}, "task.training_state is a RopeState, which a config does not set"),
+    ],
+)  # fmt: skip
+def test_a_task_table_names_what_it_cannot_set(table, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_config({"run": {"task": "wind"}, "task": table})
+
+
+def test_the_default_engine_leaves_the_fingerprint_as_it_was():
+    named = parse_config({"simulation": {"engine": "pybullet"}})
+    assert named.fingerprint() == parse_config({}).fingerprint()
+    assert "engine" not in named.to_dict()["simulation"]
+    with pytest.raises(ConfigError, match="simulation.engine must be one of pybullet, got 'ode'"):
+        parse_config({"simulation": {"engine": "ode"}})

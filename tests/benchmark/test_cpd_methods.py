@@ -13,9 +13,9 @@ from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import load_config
 from tsmrpm_bench.grid import TRAINING_STATE
 from tsmrpm_bench.methods import METHODS, make_plans
+from tsmrpm_bench.paper.tasks import max_gripper_distance
 from tsmrpm_bench.records import Demonstration, Observation
 from tsmrpm_bench.report import parameters_table
-from tsmrpm_bench.tasks import max_gripper_distance
 
 from tests.benchmark.runs import SMOKE
 from tests.benchmark.test_methods import observed_state, with_observation

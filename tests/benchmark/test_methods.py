@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from tsmrpm_bench.config import load_config
 from tsmrpm_bench.methods import make_plans
+from tsmrpm_bench.paper.tasks import max_gripper_distance
 from tsmrpm_bench.records import Demonstration, NodeObservation
-from tsmrpm_bench.tasks import max_gripper_distance
 from tsmrpm_bench.trial import observe
 
 from tests.benchmark.runs import SMOKE

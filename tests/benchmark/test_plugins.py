@@ -6,12 +6,13 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pytest
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import ConfigError, load_config, parse_config
 from tsmrpm_bench.demonstration import load_or_record
 from tsmrpm_bench.methods import METHODS
-from tsmrpm_bench.plugins import PluginError, Registry
+from tsmrpm_bench.plugins import PluginError, Registry, hook
 from tsmrpm_bench.sim.scene import Scene
 from tsmrpm_bench.sweep import run_sweep
 from tsmrpm_bench.tasks import TASKS
@@ -165,16 +166,15 @@ def test_a_method_of_version_0_2_s_protocol_is_refused_pointing_to_its_migration
     assert "old-method" not in METHODS.names()
 
 
-def test_a_plug_in_of_version_0_5_without_the_declared_hooks_runs_with_a_warning(tmp_path):
+def test_a_plug_in_of_version_0_5_is_refused_naming_the_hooks_it_lacks():
     # A method and a task as version 0.5's docs wrote them: no `observes_once`, no
-    # `simulation` or `reward`. They keep working on their kinds' defaults, and say so.
+    # `simulation` or `reward`. Version 0.6 ran them on defaults with a warning; 0.7 requires
+    # the hooks, and the refusal says which and what to subclass.
     from dataclasses import dataclass
 
-    from tsmrpm_bench.config import task_simulation
-    from tsmrpm_bench.methods import MethodDefaults, TpsRpm, register_method
-    from tsmrpm_bench.plugins import hook
-    from tsmrpm_bench.sim.config import SimConfig
-    from tsmrpm_bench.tasks import RopeTask, Straighten, register_task
+    from tsmrpm_bench.methods import TpsRpm, register_method
+    from tsmrpm_bench.paper import Straighten
+    from tsmrpm_bench.tasks import register_task
 
     @dataclass(frozen=True)
     class OldTpsRpm:
@@ -198,15 +198,164 @@ def test_a_plug_in_of_version_0_5_without_the_declared_hooks_runs_with_a_warning
         teacher = Straighten().teacher
         score = Straighten().score
 
-    with pytest.warns(DeprecationWarning, match="lacks the hook `observes_once`.*MethodDefaults"):
-        method = register_method(OldTpsRpm())
-    with pytest.warns(DeprecationWarning) as warned:
-        task = register_task(OldStraighten())
-    said = [str(warning.message) for warning in warned]
-    assert any("lacks the hook `simulation`" in text and "RopeTask" in text for text in said)
-    assert any("lacks the hook `reward`" in text for text in said)
+    with pytest.raises(TypeError, match=r"MethodDefaults.*lacks `observes_once`"):
+        register_method(OldTpsRpm())
+    with pytest.raises(TypeError, match=r"RopeTask.*lacks `simulation`, `reward`"):
+        register_task(OldStraighten())
+    assert "tps-rpm-0-5" not in METHODS.names() and "straighten-0-5" not in TASKS.names()
 
-    assert hook(method, "observes_once", MethodDefaults) is False
-    assert task_simulation(task) == SimConfig()
-    assert hook(task, "reward", RopeTask)({"distortion_m2": 1e-5}) == 0.0
-    assert METHODS.get("tps-rpm-0-5") is method and TASKS.get("straighten-0-5") is task
+
+def test_a_plug_in_of_version_0_6_without_the_hooks_of_0_7_runs_with_a_warning():
+    # A method and a task as version 0.6 wrote them, without the hooks 0.7 declares
+    # (`registration_for`, ...; `settings_of`, `reference`, `report_figures`, ...): they run
+    # on their kinds' defaults and say so once.
+    from dataclasses import dataclass
+
+    from tsmrpm_bench.methods import MethodDefaults, TpsRpm, register_method
+    from tsmrpm_bench.paper import Straighten
+    from tsmrpm_bench.records import Observation
+    from tsmrpm_bench.tasks import RopeTask, register_task
+
+    @dataclass(frozen=True)
+    class TpsRpm06:
+        name: str = "tps-rpm-0-6"
+        label: str = "TPS-RPM (0.6)"
+        observes_once: bool = False
+
+        def registration(self):
+            return TpsRpm().registration()
+
+        def plan(self, demonstration, step, observation, registration):
+            return TpsRpm().plan(demonstration, step, observation, registration)
+
+    class Straighten06:
+        name = "straighten-0-6"
+        training_state = Straighten().training_state
+        observation_model = Straighten().observation_model
+        state_columns = Straighten().state_columns
+        scores = Straighten().scores
+        states = Straighten().states
+        fixtures = Straighten().fixtures
+        teacher = Straighten().teacher
+        score = Straighten().score
+        simulation = Straighten().simulation
+        reward = Straighten().reward
+
+    with pytest.warns(DeprecationWarning) as warned:
+        method = register_method(TpsRpm06())
+        task = register_task(Straighten06())
+    said = [str(warning.message) for warning in warned]
+    assert any("lacks the hook `registration_for`" in text and "MethodDefaults" in text
+               for text in said)  # fmt: skip
+    assert any("lacks the hook `reference`" in text and "RopeTask" in text for text in said)
+    observation = Observation(np.zeros((3, 2)), 0.4)
+    assert hook(method, "registration_for", MethodDefaults)(observation) == TpsRpm().registration()
+    assert hook(task, "reference", RopeTask) is None
+    assert METHODS.get("tps-rpm-0-6") is method and TASKS.get("straighten-0-6") is task
+
+
+def test_the_paper_s_names_of_0_6_in_tasks_still_import_with_a_warning():
+    import tsmrpm_bench.tasks as tasks
+    from tsmrpm_bench.paper import Straighten
+
+    with pytest.warns(DeprecationWarning, match="moved to tsmrpm_bench.paper.tasks"):
+        assert tasks.Straighten is Straighten
+    with pytest.raises(AttributeError):
+        tasks.NotAName  # noqa: B018
+
+
+def test_an_observation_model_from_a_plugin_is_configured_swept_and_reported(tmp_path):
+    plugin = PLUGINS / "biased_nodes.py"
+    config = tmp_path / "biased.toml"
+    config.write_text(
+        f'[run]\nmethods = ["tsm-rpm"]\ntrials = [2121]\nplugins = ["{plugin}"]\n'
+        '[observation]\nmodel = "biased-nodes"\nbias_m = [0.0, 0.01]\n'
+    )
+    bench = load_config(config)
+    assert bench.sweep == (("observation.bias_m", (0.0, 0.01)),)
+    out = tmp_path / "out"
+    assert main(["run", "--config", str(config), "--out", str(out), "--workers", "1"]) == 0
+    _, rows = read_csv(out / "trials.csv")
+    assert [row["bias_m"] for row in rows] == ["0.0", "0.01"]
+    assert [float(row["bias_seen_m"]) for row in rows] == pytest.approx([0.0, 0.01])
+    assert all(row["status"] == "ok" for row in rows)
+    assert main(["report", str(out)]) == 0
+    table = (out / "table1.md").read_text()
+    assert "bias_seen_m" in table  # the model's measure, summarised from its declaration
+    with pytest.raises(ConfigError, match=r"\[observation\]: Expected `bias_m` in \[0, 0.05\]"):
+        parse_config({"observation": {"model": "biased-nodes", "bias_m": 0.2}})
+    with pytest.raises(ConfigError, match="noise_std_m is not a setting of the biased-nodes"):
+        parse_config({"observation": {"model": "biased-nodes", "noise_std_m": 0.001}})
+
+
+def test_a_trial_runs_in_the_scene_of_the_config_s_engine(tmp_path):
+    plugin = PLUGINS / "counted_engine.py"
+    counted = tmp_path / "counted.toml"
+    counted.write_text(
+        f'[run]\nmethods = ["tsm-rpm"]\ntrials = [2121]\nplugins = ["{plugin}"]\n'
+        '[simulation]\nengine = "counted-pybullet"\n'
+    )
+    plain = tmp_path / "plain.toml"
+    plain.write_text('[run]\nmethods = ["tsm-rpm"]\ntrials = [2121]\n')
+    load_config(counted)  # imports the plug-in here, as `run` does before its demonstration
+    engine = next(m for n, m in sys.modules.items() if n.startswith("tsmrpm_bench_plugin_counted"))
+    engine.OPENED.clear()
+    rows = {}
+    for name in ("counted", "plain"):
+        out = tmp_path / name
+        config = tmp_path / f"{name}.toml"
+        assert main(["run", "--config", str(config), "--out", str(out), "--workers", "1"]) == 0
+        rows[name] = read_csv(out / "trials.csv")[1][0]
+    assert engine.OPENED == ["counted-pybullet"]  # the demonstration's scene, in this process
+    assert rows["counted"]["config_id"] != rows["plain"]["config_id"]
+    timing = {"config_id", "registration_s", "wall_s"}
+    assert {k: v for k, v in rows["counted"].items() if k not in timing} == {
+        k: v for k, v in rows["plain"].items() if k not in timing
+    }  # the same physics under another name: the same row
+
+
+# The generic parts of the harness: they iterate over the plug-ins and name none.
+GENERIC = ["config.py", "sweep.py", "trial.py", "run_folder.py", "compare.py", "envs.py",
+           "cli.py", "show.py", "workers.py", "cluster.py", "demonstration.py",
+           "report/__init__.py", "report/tables.py", "report/conditions.py",
+           "report/plots.py", "report/figures.py", "report/replays.py"]  # fmt: skip
+# What a generic module may name: the bench extra's dependency, in the install hint.
+ALLOWED = {"cli.py": {"pybullet"}}
+
+
+@pytest.mark.parametrize("module", GENERIC)
+def test_no_generic_module_names_a_plug_in(module):
+    import ast
+
+    import tsmrpm_bench
+    from tsmrpm_bench import paper  # noqa: F401 - every built-in registered
+    from tsmrpm_bench.engines import ENGINES
+    from tsmrpm_bench.records import OBSERVATIONS
+
+    registries = (METHODS, TASKS, OBSERVATIONS, ENGINES)
+    names = {name for registry in registries for name in registry.names()}
+    classes = {type(item).__name__ for item in (*map(METHODS.get, METHODS.names()),
+                                                *map(TASKS.get, TASKS.names()),
+                                                *map(ENGINES.get, ENGINES.names()))}  # fmt: skip
+    classes |= {model.__name__ for model in map(OBSERVATIONS.get, OBSERVATIONS.names())}
+    source = (Path(tsmrpm_bench.__file__).parent / module).read_text()
+    tree = ast.parse(source)
+    docstrings = {id(node.body[0].value) for node in ast.walk(tree)
+                  if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef)
+                  and node.body and isinstance(node.body[0], ast.Expr)}  # fmt: skip
+    named = sorted(
+        {node.value for node in ast.walk(tree) if isinstance(node, ast.Constant)
+         and node.value in names and id(node) not in docstrings}
+        | {node.id for node in ast.walk(tree) if isinstance(node, ast.Name) and node.id in classes}
+        | {node.attr for node in ast.walk(tree)
+           if isinstance(node, ast.Attribute) and node.attr in classes}
+    )  # fmt: skip
+    named = [name for name in named if name not in ALLOWED.get(module, ())]
+    assert not named, f"{module} names the plug-ins {named}"
+
+
+def test_the_command_line_offers_the_registration_variants_the_diagnostic_has():
+    from tsmrpm_bench.diagnostics import QUALITY_VARIANTS
+    from tsmrpm_bench.diagnostics.registration_quality import VARIANTS
+
+    assert tuple(VARIANTS) == QUALITY_VARIANTS

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 from tsmrpm_bench.cli import main
-from tsmrpm_bench.report import PAPER_TABLE
+from tsmrpm_bench.paper.table import PAPER_TABLE
 
 from tests.benchmark.runs import SMOKE
 
@@ -74,7 +74,7 @@ def test_table1_gives_rates_with_wilson_intervals_and_says_it_is_a_subset(report
 
 
 def test_wilson_interval_matches_its_closed_form():
-    from tsmrpm_bench.report import wilson_interval
+    from tsmrpm_bench.statistics import wilson_interval
 
     low, high = wilson_interval(4025, 7350)
     assert (round(100 * low, 1), round(100 * high, 1)) == (53.6, 55.9)
@@ -245,11 +245,12 @@ def test_a_custom_report_says_what_its_registration_times_hold(custom_report):
 
 def test_the_paper_config_keeps_the_paper_rows_and_its_note():
     from tsmrpm_bench.config import parse_config
-    from tsmrpm_bench.report import TABLE_NOTE, paper_config, run_conditions
+    from tsmrpm_bench.paper.table import TABLE_NOTE, paper_config
+    from tsmrpm_bench.report import run_conditions
 
     trials = pd.DataFrame({"trial_id": [0, 0], "task": "straighten", "method": list(PAPER_TABLE)})
     paper = run_conditions(paper_config(), trials)
-    assert paper.differences == () and paper.paper_left_out == "" and paper.shared_registration
+    assert paper.differences == () and paper.reference_left_out == "" and paper.shared_registration
     assert paper.registration_note == (
         "The methods share one registration per state, so their registration times differ "
         "only by their transfer."
@@ -259,27 +260,27 @@ def test_the_paper_config_keeps_the_paper_rows_and_its_note():
     subgrid = run_conditions(
         parse_config({"grid": {"l0_m": [0.1, 0.3]}, "run": {"seed": 3}}), trials
     )
-    assert subgrid.paper_left_out == ""
+    assert subgrid.reference_left_out == ""
     assert "run.seed = 3 (paper.toml: 0)" in subgrid.differences
     assert "grid.l0_m = [0.1, 0.3] (paper.toml: [0.1, 0.14, 0.18, 0.22, 0.26, 0.3])" in (
         subgrid.differences
     )
     anchored = parse_config({"methods": {"tps-rpm": {"anchored": True}}})
     left_out = run_conditions(anchored, trials)
-    assert left_out.paper_left_out == (
+    assert left_out.reference_left_out == (
         "The paper's rows are left out: its TPS-RPM settings are not the paper's."
     )
     assert "methods.tps-rpm.anchored = True (the method's default: False)" in left_out.differences
     outside = run_conditions(parse_config({"grid": {"l0_m": [0.12]}}), trials)
-    assert "its grid has states outside the paper's" in outside.paper_left_out
+    assert "its grid has states outside the paper's" in outside.reference_left_out
 
 
 def _drawn_figures(monkeypatch, draw):
     """The matplotlib figures `draw()` saves, kept open to read their legends and titles."""
-    from tsmrpm_bench import figures
+    from tsmrpm_bench.paper import figures
 
     kept = []
-    monkeypatch.setattr(figures, "_save", lambda fig, path, tight=False: kept.append(fig) or path)
+    monkeypatch.setattr(figures, "save", lambda fig, path, tight=False: kept.append(fig) or path)
     draw(figures)
     return kept
 
@@ -348,7 +349,8 @@ def test_the_report_writes_its_tables_and_row_figures_without_pybullet(smoke_run
 
 def test_the_conditions_name_a_method_s_settings_table_and_its_sweep():
     from tsmrpm_bench.config import parse_config
-    from tsmrpm_bench.report import config_differences, paper_config
+    from tsmrpm_bench.paper.table import paper_config
+    from tsmrpm_bench.report import config_differences
 
     config = parse_config(
         {
@@ -359,6 +361,4 @@ def test_the_conditions_name_a_method_s_settings_table_and_its_sweep():
 
     texts = config_differences(config, paper_config())
     assert "methods.cpd.config.beta swept over [2.0, 3.0] (the method's default: 2.0)" in texts
-    assert "methods.cpd.config = {'beta': 2.0, 'w': 0.1} (the method's default: " in " ".join(
-        texts
-    )
+    assert "methods.cpd.config = {'beta': 2.0, 'w': 0.1} (the method's default: " in " ".join(texts)

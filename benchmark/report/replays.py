@@ -1,7 +1,7 @@
 """The report's figures that replay a trial through the sweep's trial path, in the simulator:
-the showcase trial's frames, tangent graphs and final renders, a camera trial, and a task's
-trial step by step. They need PyBullet; the report leaves them out, and says so, where it is
-not installed.
+a trial's frames, tangent graphs and final renders (the paper's showcase), and a task's trial
+step by step. A plug-in asks for them in its `report_figures`. They need PyBullet; the
+report leaves them out, and says so, where it is not installed.
 
 Each function returns ``(path, caption)``; the captions go into report.md.
 """
@@ -12,15 +12,14 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
-import pandas as pd
 from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import Demonstration
-from tsmrpm_bench.figures import _and_names, _save, _style, showcase
+from tsmrpm_bench.engines import open_scene
 from tsmrpm_bench.methods import method_label
+from tsmrpm_bench.report.plots import and_names, save, style_axes
 from tsmrpm_bench.sim.records import Cylinder
 from tsmrpm_bench.sim.render import root_view_target, snapshot
-from tsmrpm_bench.sim.scene import Scene
-from tsmrpm_bench.tasks import TASKS, crossings_from_above
+from tsmrpm_bench.tasks import crossings_from_above
 from tsmrpm_bench.trial import replay
 
 
@@ -42,13 +41,13 @@ def trial_figures(
             f", {trial.setting})" if trial.setting else ")"
         )
     target = root_view_target(trial.state.root_pose, config.simulation.rope.length_m)
-    with Scene(config.simulation) as scene:
+    with open_scene(config.simulation) as scene:
         for method in methods:
             replays[method] = replay(trial, method, demo, scene)
             images[method] = snapshot(
                 scene.client, target, view="top", width=480, height=480, distance=0.9
             )
-    task = TASKS.get(config.task)
+    task = config.task_object
     rope = config.simulation.rope
     training = task.training_state.nodes(rope.length_m, rope.segments)
     test = next(iter(replays.values())).observed[0].nodes
@@ -128,10 +127,10 @@ def trial_frames(
     labels = [method_label(method) for method in replays]
     caption = (
         f"{name}, the trial {why or 'shown'}: the training and "
-        f"{_and_names(labels)} on the same rope; shared axes, world frame; X marks where the "
+        f"{and_names(labels)} on the same rope; shared axes, world frame; X marks where the "
         "rope severed."
     )
-    return _save(fig, path, tight=True), caption
+    return save(fig, path, tight=True), caption
 
 
 def _draw_frames(ax, frames: np.ndarray, gripper: np.ndarray, final: np.ndarray) -> None:
@@ -158,7 +157,7 @@ def tangent_graphs(name: str, demo: Demonstration, replays: dict, path: Path):
     for label, (curve, offset) in curves.items():
         arc, angle = _tangent_graph(curve)
         left.plot(arc, angle - offset, marker="o", ms=3, label=label)
-    _style(
+    style_axes(
         left,
         "Tangent graphs at the start (Fig. 4)",
         r"arc length $s / L$",
@@ -169,10 +168,10 @@ def tangent_graphs(name: str, demo: Demonstration, replays: dict, path: Path):
     for method, run in replays.items():
         arc, angle = _tangent_graph(run.execution.final_nodes[:, :2])
         right.plot(arc, angle - heading, marker="o", ms=3, label=method_label(method))
-    _style(right, "Tangent graphs of the final shapes", r"arc length $s / L$", "")
+    style_axes(right, "Tangent graphs of the final shapes", r"arc length $s / L$", "")
     right.legend()
     caption = "Tangent direction against arc length, relative to the root's heading."
-    return _save(fig, path), caption
+    return save(fig, path), caption
 
 
 def final_renders(name: str, images: dict, replays: dict, path: Path):
@@ -191,7 +190,7 @@ def final_renders(name: str, images: dict, replays: dict, path: Path):
         )
     fig.suptitle(f"{name}: the final rope from above, the same view for every method")
     caption = "The simulated scene at the end of each trial, rendered from above with one camera."
-    return _save(fig, path), caption
+    return save(fig, path), caption
 
 
 def _tangent_graph(curve: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -199,73 +198,6 @@ def _tangent_graph(curve: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lengths = np.linalg.norm(steps, axis=1)
     arc = (np.cumsum(lengths) - lengths / 2) / lengths.sum()
     return arc, np.degrees(np.unwrap(np.arctan2(steps[:, 1], steps[:, 0])))
-
-
-def camera_trial(
-    trials: pd.DataFrame, config: BenchConfig, demo: Demonstration, figures: Path
-) -> list:
-    """A camera trial seen and planned: its depth image, the cloud with the true rope, the
-    rope traced in it, and each method's planned gripper path. The trial is `showcase`'s
-    among the rows a camera (not the nodes) observed, with depth noise where some had it."""
-    from tsmrpm_bench.methods import make_plans
-    from tsmrpm_bench.sim import camera as sim_camera
-    from tsmrpm_bench.trial import first_observation
-
-    seen = trials[trials["camera"].astype(str) != "nodes"]
-    noisy = seen["depth_noise"].astype(str) == "True"  # read as text or as a boolean
-    if noisy.any():
-        seen = seen[noisy]
-    shown = showcase(seen)
-    if shown is None:
-        return []
-    trial = config.trial(shown.trial_id)
-    rope = trial.simulation.rope
-    nodes = trial.state.nodes(rope.length_m, rope.segments)
-    model = trial.observation
-    with Scene(trial.simulation) as scene:
-        observed = first_observation(trial, nodes, scene)
-        image = sim_camera.render(scene.client, model.pose(trial.state.root_pose))
-    observation = observed.observation
-    plans = make_plans(trial.methods, demo, 0, observation)
-    fig, axes = plt.subplots(1, 4, figsize=(17, 4.4), constrained_layout=True)
-    shown_depth = np.where(image.depth_m < sim_camera.FAR_M * 0.99, image.depth_m, np.nan)
-    picture = axes[0].imshow(shown_depth, cmap="viridis")
-    fig.colorbar(picture, ax=axes[0], shrink=0.8, label="depth (m)")
-    axes[0].contour(image.body == scene.rope.body, levels=[0.5], colors="red", linewidths=0.6)
-    axes[0].set_title(f"{model.camera} camera: depth, the rope outlined")
-    axes[0].set_axis_off()
-    cloud = observation.points[1:]
-    for ax in axes[1:]:
-        ax.plot(cloud[:, 0], cloud[:, 1], ".", color="0.6", ms=2, label="cloud")
-        ax.plot(*nodes[0, :2], "ks", ms=6, label="root (known)")
-    axes[1].plot(nodes[:, 0], nodes[:, 1], "k-", lw=1, label="true rope")
-    _style(axes[1], f"the cloud ({len(cloud)} points)", "x (m)", "y (m)")
-    if observation.rope is not None:
-        axes[2].plot(*observation.rope[:, :2].T, "o-", color="tab:blue", ms=3, label="traced")
-    axes[2].plot(nodes[:, 0], nodes[:, 1], "k--", lw=1, label="true rope")
-    distance = observed.measured.get("trace_distance_m")
-    traced = "not traced" if distance is None else f"{1e3 * distance:.1f} mm from the truth"
-    _style(axes[2], f"the traced rope ({traced})", "x (m)", "")
-    for k, (name, planned) in enumerate(plans.items()):
-        if planned.plan is None:
-            continue
-        waypoints = planned.plan.motions[0].waypoints
-        axes[3].plot(*waypoints[:, :2].T, "-", color=f"C{k}", label=method_label(name))
-    circle = plt.Circle(nodes[0, :2], rope.length_m, fill=False, ls=":", color="0.3")
-    axes[3].add_patch(circle)
-    _style(axes[3], "the planned gripper paths", "x (m)", "")
-    for ax in axes[1:]:
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.legend(fontsize=7, loc="best")
-    path = _save(fig, figures / "camera_trial.png")
-    setting = trials.loc[trials["trial_id"] == shown.trial_id, "setting"].iloc[0]
-    caption = (
-        f"Trial {shown.trial_id} ({setting}), {shown.why}: what the camera saw (its depth, "
-        "the rope's pixels outlined), the cloud the methods got, the rope traced in it from the "
-        "root with the known length, and each method's planned path of the free gripper (the "
-        "dotted circle: the rope's length around its held root)."
-    )
-    return [(path, caption)]
 
 
 def steps_figure(
@@ -282,7 +214,7 @@ def steps_figure(
     from tsmrpm_bench.tasks import to_root_frame
 
     trial = config.trial(trial_id)
-    with Scene(config.simulation) as scene:
+    with open_scene(config.simulation) as scene:
         replays = {method: replay(trial, method, demo, scene) for method in methods}
     steps = len(demo.steps)
     rows = [("demonstration", [(s.final_nodes, s.tcp_positions[0]) for s in demo.steps])]
@@ -329,7 +261,7 @@ def steps_figure(
         "demonstration on the training rope first; dotted, the free gripper's path; black "
         "lines drop from each crossing seen from above."
     )
-    return _save(fig, path), caption
+    return save(fig, path), caption
 
 
 def _at(nodes: np.ndarray, s: float) -> np.ndarray:

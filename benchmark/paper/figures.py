@@ -1,23 +1,53 @@
-"""The report's figures drawn from the rows alone: pure functions of the rows (matplotlib,
-Agg), with no simulator. The figures that replay a trial are in `replay_figures`.
+"""The paper's figures: its plots of the rows (Fig. 8-style rates and distortions against
+each grid parameter, the distributions, the gripper distances, the rates against the
+observation's noise), drawn from the rows alone, and its showcase trial, replayed.
 
-Each function returns ``(path, caption)``; the captions go into report.md.
+`report_figures` is the report's part of a task with the paper's scores (`PaperScores`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pandas as pd
+from tsmrpm_bench.grid import ROPE_STATE_COLUMNS
+from tsmrpm_bench.methods import method_label
+from tsmrpm_bench.report.figures import Figures, replayable, replays
+from tsmrpm_bench.report.plots import (
+    Showcase,
+    and_names,
+    count_text,
+    plt,
+    save,
+    series,
+    settings_of,
+    style_axes,
+    swept_text,
+)
+from tsmrpm_bench.sim.config import RopeConfig
+from tsmrpm_bench.statistics import wilson_interval
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from tsmrpm_bench.grid import ROPE_STATE_COLUMNS  # noqa: E402
-from tsmrpm_bench.methods import method_label  # noqa: E402
-from tsmrpm_bench.statistics import wilson_interval  # noqa: E402
+# The method whose typical failure the showcase trial shows: the paper's Fig. 6 and 7.
+SHOWCASE_METHOD = "tps-rpm"
+# The files of the showcase's replay, named where they are left out.
+SHOWCASE_FILES = ("trial.png", "tangent_graphs.png", "final_shapes.png")
+
+
+def report_figures(trials: pd.DataFrame, config, demo, folder: Path, conditions) -> Figures:
+    """The paper's figures of a run: its row plots, and the showcase trial replayed with every
+    method (which needs PyBullet, the run's config and its demonstration)."""
+    rope_length_m = (config.simulation.rope if config else RopeConfig()).length_m
+    drawn = row_figures(trials, rope_length_m, folder, conditions.shared_registration)
+    shown = showcase(trials)
+    if blocked := replayable(config, demo, trials, SHOWCASE_FILES, shown):
+        return Figures(tuple(drawn), (blocked,))
+    replay = replays()
+    assert shown is not None and replay is not None  # else `replayable` says why
+    methods = list(dict.fromkeys(trials["method"]))
+    drawn += replay.trial_figures(shown.trial_id, methods, config, demo, folder, shown.why)
+    return Figures(tuple(drawn))
+
 
 STATE_LABELS = {
     "p0_x_m": r"$P_0^x$ (m)",
@@ -58,12 +88,6 @@ def _observation_settings(trials: pd.DataFrame) -> int:
 OBSERVATION = ("noise_std_m", "drop_fraction")  # the swept keys by_observation's axes draw
 
 
-def _n_text(sizes: pd.Series) -> str:
-    """'12', or '2..6' where the points hold different counts of trials."""
-    low, high = int(sizes.min()), int(sizes.max())
-    return f"{low}" if low == high else f"{low}..{high}"
-
-
 def by_observation(trials: pd.DataFrame, path: Path):
     """Overstretch rate (Wilson intervals) and median distortion (IQR band) against the noise,
     per method, a column per drop fraction."""
@@ -73,7 +97,7 @@ def by_observation(trials: pd.DataFrame, path: Path):
         constrained_layout=True,
     )  # fmt: skip
     for drop, (top, bottom) in zip(drops, axes.T, strict=True):
-        for label, style, group in _series(trials[trials["drop_fraction"] == drop], OBSERVATION):
+        for label, style, group in series(trials[trials["drop_fraction"] == drop], OBSERVATION):
             by = group.groupby("noise_std_m")
             counts = by["overstretched"].agg(lambda s: int(s.fillna(False).sum()))
             sizes = by.size()
@@ -82,15 +106,16 @@ def by_observation(trials: pd.DataFrame, path: Path):
             rate = 100 * counts / sizes
             top.errorbar(
                 noise_mm, rate, yerr=[rate - 100 * bounds[:, 0], 100 * bounds[:, 1] - rate],
-                capsize=3, label=f"{label} (n = {_n_text(sizes)})", **style,
+                capsize=3, label=f"{label} (n = {count_text(sizes)})", **style,
             )  # fmt: skip
             ok = group[group["status"] == "ok"].groupby("noise_std_m")["distortion_m2"]
             if len(ok):
                 median, q1, q3 = (1e5 * ok.quantile(q) for q in (0.5, 0.25, 0.75))
                 bottom.plot(1e3 * median.index, median, label=label, **style)
                 bottom.fill_between(1e3 * median.index, q1, q3, alpha=0.2, color=style["color"])
-        _style(top, f"{100 * drop:.0f}% of points dropped", "noise sd (mm)", "overstretched (%)")
-        _style(bottom, "", "noise sd (mm)", r"distortion ($10^{-5}$ m$^2$), ok trials")
+        title = f"{100 * drop:.0f}% of points dropped"
+        style_axes(top, title, "noise sd (mm)", "overstretched (%)")
+        style_axes(bottom, "", "noise sd (mm)", r"distortion ($10^{-5}$ m$^2$), ok trials")
         bottom.set_yscale("log")
     for panel in (axes[0, 0], axes[1, 0]):
         if panel.get_legend_handles_labels()[0]:
@@ -100,56 +125,8 @@ def by_observation(trials: pd.DataFrame, path: Path):
         "that ran ok with its interquartile band (bottom) against the observation's Gaussian "
         "noise, per method, one column per fraction of dropped points; n in the legend is the "
         "trials per point. Every setting of a state sees the same random draws, scaled."
-    ) + _swept_text(trials, OBSERVATION)
-    return _save(fig, path), caption
-
-
-def _methods(trials: pd.DataFrame):
-    return trials.groupby("method", sort=False)
-
-
-MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
-LINESTYLES = ("-", "--", ":", "-.")
-
-
-def _settings(trials: pd.DataFrame) -> pd.Series:
-    """Each row's swept setting ("noise_std_m=0.002; lam0=0.5"; "" without a sweep)."""
-    if "setting" not in trials:
-        return pd.Series("", index=trials.index)
-    return trials["setting"].fillna("").astype(str)
-
-
-def _without(setting: str, keys: tuple[str, ...]) -> str:
-    """`setting` without the swept `keys` ("noise_std_m=0.002; lam0=0.5" -> "lam0=0.5")."""
-    parts = [part for part in setting.split("; ") if part and part.split("=", 1)[0] not in keys]
-    return "; ".join(parts)
-
-
-def _series(trials: pd.DataFrame, drop: tuple[str, ...] = ()):
-    """(label, style, rows) per method and swept setting (but the swept `drop` keys, which a
-    figure draws as an axis), in the rows' order: a method's colour, a setting's marker and
-    line style, the setting in the label."""
-    settings = _settings(trials).map(lambda setting: _without(setting, drop))
-    methods = list(dict.fromkeys(trials["method"]))
-    values = list(dict.fromkeys(settings))
-    for (method, setting), group in trials.assign(_setting=settings).groupby(
-        ["method", "_setting"], sort=False
-    ):
-        m, k = methods.index(method), values.index(setting)
-        style = {
-            "color": f"C{m % 10}",
-            "marker": MARKERS[k % len(MARKERS)],
-            "linestyle": LINESTYLES[k % len(LINESTYLES)],
-        }
-        label = method_label(method) + (f", {setting}" if setting else "")
-        yield label, style, group.drop(columns="_setting")
-
-
-def _swept_text(trials: pd.DataFrame, drop: tuple[str, ...] = ()) -> str:
-    """' One line per method and swept setting (the setting in the legend).' for a sweep."""
-    if len(set(_settings(trials).map(lambda setting: _without(setting, drop)))) < 2:
-        return ""
-    return " One line per method and swept setting (the setting in the legend)."
+    ) + swept_text(trials, OBSERVATION)
+    return save(fig, path), caption
 
 
 def by_parameter(trials: pd.DataFrame, path: Path):
@@ -160,7 +137,7 @@ def by_parameter(trials: pd.DataFrame, path: Path):
     uneven_columns: list[str] = []
     for column, (top, bottom) in zip(STATE_COLUMNS, axes.T, strict=True):
         counts_per_point, flat = [], True
-        for label, style, group in _series(trials):
+        for label, style, group in series(trials):
             by = group.groupby(column)
             counts = by["overstretched"].agg(lambda s: int(s.fillna(False).sum()))
             sizes = by.size()
@@ -188,12 +165,13 @@ def by_parameter(trials: pd.DataFrame, path: Path):
                     alpha=0.2,
                     color=style["color"],
                 )
-        n_text = f"n = {_n_text(pd.concat(counts_per_point))}"
+        n_text = f"n = {count_text(pd.concat(counts_per_point))}"
         if column in ROOT_POSE_COLUMNS and trials[column].nunique() > 1:
             (flat_columns if flat else uneven_columns).append(column)
         note = "\n(flat: the arms' fixture moves with the root)" if column in flat_columns else ""
-        _style(top, f"{n_text} trials per point{note}", STATE_LABELS[column], "overstretched (%)")
-        _style(bottom, "", STATE_LABELS[column], r"distortion ($10^{-5}$ m$^2$)")
+        title = f"{n_text} trials per point{note}"
+        style_axes(top, title, STATE_LABELS[column], "overstretched (%)")
+        style_axes(bottom, "", STATE_LABELS[column], r"distortion ($10^{-5}$ m$^2$)")
         bottom.set_yscale("log")
     for panel in (axes[0, 0], axes[1, 0]):
         if panel.get_legend_handles_labels()[0]:  # no distortion line when no trial ran ok
@@ -215,13 +193,13 @@ def by_parameter(trials: pd.DataFrame, path: Path):
             else ""
         )
         + "."
-        + _swept_text(trials)
+        + swept_text(trials)
     )
-    return _save(fig, path), caption
+    return save(fig, path), caption
 
 
 def _names(columns: list[str]) -> str:
-    return _and_names([ROOT_POSE_NAMES[column] for column in columns])
+    return and_names([ROOT_POSE_NAMES[column] for column in columns])
 
 
 def distributions(trials: pd.DataFrame, path: Path, shared_registration: bool = False):
@@ -238,7 +216,7 @@ def distributions(trials: pd.DataFrame, path: Path, shared_registration: bool = 
         positive = values[values > 0]
         if len(positive):
             bins = np.logspace(np.log10(positive.min()), np.log10(positive.max()) + 1e-9, 50)
-            for label, style, group in _series(ok):
+            for label, style, group in series(ok):
                 drawn = group[column][group[column] > 0]
                 ax.hist(
                     1e5 * drawn,
@@ -251,23 +229,23 @@ def distributions(trials: pd.DataFrame, path: Path, shared_registration: bool = 
                 )
             ax.set_xscale("log")
             ax.legend(fontsize=8)
-        _style(
+        style_axes(
             ax, f"Shape distortion: {title}", r"distortion ($10^{-5}$ m$^2$, log scale)", "trials"
         )
     fastest = trials.groupby("trial_id")["registration_s"].min().dropna()
-    names = _and_names([method_label(m) for m in dict.fromkeys(trials["method"])])
+    names = and_names([method_label(m) for m in dict.fromkeys(trials["method"])])
     axes[1, 0].hist(1e3 * fastest, bins=50, color="gray")
-    unit = "trial" if len(set(_settings(trials))) > 1 else "state"
+    unit = "trial" if len(set(settings_of(trials))) > 1 else "state"
     title = (
         f"Registration time per {unit}, shared by {names}"
         if shared_registration
         else f"Registration time of each {unit}'s fastest method"
     )
-    _style(axes[1, 0], f"{title} (n = {len(fastest)})", "registration (ms)", f"{unit}s")
+    style_axes(axes[1, 0], f"{title} (n = {len(fastest)})", "registration (ms)", f"{unit}s")
     excess = trials["registration_s"] - trials.groupby("trial_id")["registration_s"].transform(
         "min"
     )
-    for label, style, group in _series(trials.assign(excess_ms=1e3 * excess)):
+    for label, style, group in series(trials.assign(excess_ms=1e3 * excess)):
         drawn = group["excess_ms"].dropna()
         axes[1, 1].hist(
             drawn,
@@ -279,7 +257,7 @@ def distributions(trials: pd.DataFrame, path: Path, shared_registration: bool = 
             label=f"{label} (n = {len(drawn)})",
         )
     axes[1, 1].legend(fontsize=8)
-    _style(
+    style_axes(
         axes[1, 1],
         "What differs: each method's time above the " + unit + "'s fastest",
         f"registration + transfer - the {unit}'s fastest (ms)",
@@ -299,18 +277,14 @@ def distributions(trials: pd.DataFrame, path: Path, shared_registration: bool = 
         )
     caption = (
         "Top: distortion per trial, with the run's registration settings (a sweep's first "
-        f"listed) and with the paper's plain algorithm. {bottom}" + _swept_text(trials)
+        f"listed) and with the paper's plain algorithm. {bottom}" + swept_text(trials)
     )
-    return _save(fig, path), caption
-
-
-def _and_names(names: list[str]) -> str:
-    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+    return save(fig, path), caption
 
 
 def gripper_distance(trials: pd.DataFrame, rope_length_m: float, path: Path):
     fig, ax = plt.subplots(figsize=(8, 4.8), constrained_layout=True)
-    for label, style, group in _series(trials):
+    for label, style, group in series(trials):
         values = np.sort(group["max_gripper_distance_m"].dropna().to_numpy())
         if len(values):
             ax.step(
@@ -324,7 +298,7 @@ def gripper_distance(trials: pd.DataFrame, rope_length_m: float, path: Path):
     ax.axvline(
         100 * rope_length_m, color="k", ls="--", label=f"rope length ({100 * rope_length_m:g} cm)"
     )
-    _style(
+    style_axes(
         ax,
         "Largest gripper distance along each plan (ECDF)",
         "largest gripper distance (cm)",
@@ -334,26 +308,17 @@ def gripper_distance(trials: pd.DataFrame, rope_length_m: float, path: Path):
     caption = (
         "Empirical distribution of each plan's largest gripper distance; right of the dashed "
         "rope length the plan overstretches the rope (the paper's criterion)."
-    ) + _swept_text(trials)
-    return _save(fig, path), caption
+    ) + swept_text(trials)
+    return save(fig, path), caption
 
 
-@dataclass(frozen=True)
-class Showcase:
-    """The trial the report replays, and why it is the one: `why` completes "the trial
-    ..." ("in which TPS-RPM overstretched and severed the rope, ...")."""
-
-    trial_id: int
-    why: str
-
-
-def showcase_trial(trials: pd.DataFrame, method: str = "tps-rpm") -> int | None:
+def showcase_trial(trials: pd.DataFrame, method: str = SHOWCASE_METHOD) -> int | None:
     """The id of `showcase`'s trial; None if there is none."""
     shown = showcase(trials, method)
     return None if shown is None else shown.trial_id
 
 
-def showcase(trials: pd.DataFrame, method: str = "tps-rpm") -> Showcase | None:
+def showcase(trials: pd.DataFrame, method: str = SHOWCASE_METHOD) -> Showcase | None:
     """The typical failure: a trial every method ran ok in which `method` (else the first
     method that ever overstretched) overstretched and severed the rope, the one whose largest
     gripper distance is nearest the median of its overstretched trials; else an overstretched
@@ -392,36 +357,3 @@ def showcase(trials: pd.DataFrame, method: str = "tps-rpm") -> Showcase | None:
         f"in which the {label} plan {outcome} the rope, its largest gripper distance "
         f"nearest the median of the {failure} {label} trials",
     )
-
-
-def _style(ax, title: str, xlabel: str, ylabel: str) -> None:
-    ax.set_title(title, fontsize=10)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3)
-
-
-def _save(fig, path: Path, tight: bool = False) -> Path:
-    """Save `fig` at 110 dpi (`tight`: cropped to what is drawn, with a small pad)."""
-    if tight:
-        fig.savefig(path, dpi=110, bbox_inches="tight", pad_inches=0.08)
-    else:
-        fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def task_trial(trials: pd.DataFrame, score: str) -> Showcase | None:
-    """A trial every method ran ok in which the methods disagree on the task's rate `score`
-    (the smallest such id), else the smallest id every method ran ok; None if none did."""
-    ok = trials.groupby("trial_id")["status"].agg(lambda s: bool((s == "ok").all()))
-    candidates = sorted(ok[ok].index)
-    if not candidates:
-        return None
-    chosen = trials[trials["trial_id"].isin(candidates)]
-    split = chosen.groupby("trial_id")[score].agg(lambda s: s.fillna(False).astype(bool).nunique())
-    disagreeing = [int(t) for t in split[split > 1].index]
-    if disagreeing:
-        return Showcase(disagreeing[0], f"the first trial in which the methods differ in {score}")
-    alike = f"the first trial every method ran ok, all alike in {score}"
-    return Showcase(int(candidates[0]), alike)

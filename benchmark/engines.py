@@ -1,0 +1,108 @@
+"""Simulation engines: the plug-in kind that builds the scene a trial runs in.
+
+An engine has a `name` (the config's ``[simulation] engine``) and makes a scene for a
+`sim.config.SimConfig` (`scene`). A scene is what `sim.execute.Run` drives: it builds the
+world (the table, both arms, the rope placed in a state, the fixtures), steps the physics,
+and holds the rope and the arms, whose grasps, IK and nodes the run reads. PyBullet's scene
+(`sim.scene.Scene`) is the one built-in.
+
+A config without ``engine`` runs on `DEFAULT_ENGINE`, which its fingerprint leaves out, so that
+the configs of earlier versions keep their `config_id`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+from tsmrpm_bench.plugins import Registry
+from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.engine import Scene
+
+DEFAULT_ENGINE = SimConfig().engine
+__all__ = [
+    "DEFAULT_ENGINE",
+    "ENGINES",
+    "Engine",
+    "PyBullet",
+    "Scene",
+    "open_scene",
+    "register_engine",
+]
+
+
+@runtime_checkable
+class Engine(Protocol):
+    """The protocol of a simulation engine."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def package(self) -> str:
+        """The distribution that simulates (its version is in every run's provenance, and a
+        Dask worker must have the client's)."""
+
+    def scene(self, config: SimConfig, gui: bool = False) -> Scene:
+        """A scene for `config` (a context manager with `close`), the world loaded on its
+        first `build`; `gui` shows it in a window where the engine can."""
+
+
+ENGINES: Registry[Engine] = Registry("engine")
+
+
+def register_engine(engine: Engine) -> Engine:
+    """Make `engine` available by its name to configs' ``[simulation] engine``."""
+    if not isinstance(engine, Engine):
+        raise TypeError(f"Expected an engine with `name` and `scene(config, gui)`, got {engine!r}.")
+    return ENGINES.register(engine)
+
+
+def open_scene(config: SimConfig, gui: bool = False) -> Scene:
+    """A scene of `config`'s engine."""
+    return ENGINES.get(config.engine).scene(config, gui)
+
+
+def packages() -> tuple[str, ...]:
+    """The distributions of the registered engines."""
+    return tuple(dict.fromkeys(ENGINES.get(name).package for name in ENGINES.names()))
+
+
+def import_quietly() -> None:
+    """Import each engine's package with what it prints on import (PyBullet's build-time
+    banner) sent to stderr, so that stdout holds only what the commands print."""
+    import ctypes
+    import importlib
+    import os
+    import sys
+
+    for package in packages():
+        if package in sys.modules:
+            continue
+        sys.stdout.flush()
+        saved = os.dup(1)
+        try:
+            os.dup2(2, 1)
+            importlib.import_module(package)
+            ctypes.CDLL(None).fflush(None)
+        except (ImportError, OSError, AttributeError):
+            pass
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+@dataclass(frozen=True)
+class PyBullet:
+    """PyBullet's multibody rope and the arms' URDF (`sim.scene.Scene`), DIRECT unless `gui`."""
+
+    name: str = "pybullet"
+    package: str = "pybullet"
+
+    def scene(self, config: SimConfig, gui: bool = False) -> Scene:
+        from tsmrpm_bench.sim import scene
+
+        return scene.Scene(config, gui=gui)
+
+
+register_engine(PyBullet())
