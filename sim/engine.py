@@ -9,6 +9,29 @@ from typing import Any, Protocol
 from tsmrpm_bench.sim.config import SimConfig
 
 
+class Arm(Protocol):
+    """What a run needs of an arm: IK to a TCP position with the gripper pointing down at a
+    yaw, joint-space tracking within its speed limits, and its TCP's pose."""
+
+    max_velocity: Any  # (6,) joint speed limits (rad/s)
+
+    def solve(self, position: Any, yaw: float, refinements: int = 4) -> Any:
+        """IK: joints placing the TCP at `position` (3,), pointing down at `yaw`, and the
+        error (m) they leave (`error_m`, `joints`)."""
+
+    def set_joints(self, joints: Any) -> None:
+        """Put the arm at `joints` at once (a grasp's approach), its controllers holding them."""
+
+    def step_towards(self, position: Any, yaw: float, max_step: Any) -> float:
+        """One tick of tracking towards (position, yaw), each joint moving at most `max_step`;
+        the TCP's error (m) from the target."""
+
+    def tcp_position(self) -> Any: ...
+
+    def tcp_pose(self) -> tuple[Any, Any]:
+        """The TCP's position (3,) and rotation matrix (3, 3)."""
+
+
 class Scene(Protocol):
     """What a trial needs of an engine's scene (PyBullet's: `sim.scene.Scene`)."""
 
@@ -31,6 +54,18 @@ class Scene(Protocol):
 
     @property
     def free_arm(self) -> Any: ...
+
+    def hold(self, arm: Any, node: int, rigid: bool) -> Any:
+        """Grasp rope `node` with `arm`'s TCP where they are now, rigidly (position and the
+        segment's direction) or at a point, force-limited (`config.grasp_max_force_n`); a
+        handle of the grasp."""
+
+    def let_go(self, hold: Any) -> None:
+        """End the grasp `hold`."""
+
+    def hold_force(self, hold: Any) -> float:
+        """The force (N) the grasp `hold` exerts now (a point grasp severs above the rope's
+        `tensile_limit_n`)."""
 
     def close(self) -> None: ...
 

@@ -13,11 +13,10 @@ no later step runs.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
-import pybullet as p
-from tsmrpm_bench.sim.arm import Arm
-from tsmrpm_bench.sim.engine import Scene
+from tsmrpm_bench.sim.engine import Arm, Scene
 from tsmrpm_bench.sim.records import Cylinder, Execution, Grasp, Motion, Step, StepRecord
 
 # Extra ticks allowed at a waypoint for the arm to catch up before it counts as unreachable.
@@ -40,7 +39,7 @@ class Run:
         self.step_index = -1
         self.severed_step = self.severed_frame = -1
         self.severed_time = float("nan")
-        self.holds: dict[str, tuple[int, bool, int]] = {}  # arm -> (constraint, rigid, node)
+        self.holds: dict[str, tuple[Any, bool, int]] = {}  # arm -> (the scene's hold, rigid, node)
         self.records: list[StepRecord] = []
         # The current step's frames: the rope and each moving arm's pose at each waypoint.
         self.frames: list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]] = []
@@ -173,7 +172,7 @@ class Run:
     def release(self, arm: str) -> None:
         """`arm` lets go of the rope, if it holds it."""
         if arm in self.holds:
-            p.removeConstraint(self.holds.pop(arm)[0], physicsClientId=self.scene.client)
+            self.scene.let_go(self.holds.pop(arm)[0])
 
     def grasp(self, nodes: np.ndarray, grasps: Sequence[Grasp]) -> str | None:
         """Bring each arm's TCP onto its node and grasp; an error message if one is out of
@@ -191,8 +190,8 @@ class Run:
                 return f"grasp at {np.round(position, 3)} missed by {solution.error_m:.4f} m"
         for grasp in grasps:
             self.release(grasp.arm)
-            constraint = _grasp(self.scene, self.arm(grasp.arm), grasp.node, fixed=grasp.rigid)
-            self.holds[grasp.arm] = (constraint, grasp.rigid, grasp.node)
+            held = self.scene.hold(self.arm(grasp.arm), grasp.node, rigid=grasp.rigid)
+            self.holds[grasp.arm] = (held, grasp.rigid, grasp.node)
         return None
 
     def reach(self, frame: int, targets: list[np.ndarray], yaws: list[float]) -> Execution | None:
@@ -270,12 +269,10 @@ class Run:
         too_far = (
             len(self.holds) == 2 and distance > config.rope.length_m + config.sever_tolerance_m
         )
-        for arm, (constraint, rigid, _) in list(self.holds.items()):
+        for arm, (held, rigid, _) in list(self.holds.items()):
             if rigid:
                 continue
-            force = np.linalg.norm(
-                p.getConstraintState(constraint, physicsClientId=scene.client)[:3]
-            )
+            force = scene.hold_force(held)
             if too_far or force > config.tensile_limit_n:
                 self.release(arm)
                 self.severed_step, self.severed_frame = self.step_index, frame
@@ -385,38 +382,3 @@ def _checked_waypoints(waypoints) -> np.ndarray:
     if not np.all(np.isfinite(waypoints)):
         raise ValueError("Expected `waypoints` to contain only finite values.")
     return waypoints
-
-
-def _grasp(scene: Scene, arm: Arm, node: int, fixed: bool) -> int:
-    """Constrain `arm`'s TCP to rope `node` where they are now; returns the constraint id."""
-    client, rope = scene.client, scene.rope
-    segments = rope.config.segments
-    half = rope.config.segment_length_m / 2
-    # Node k starts segment k (link k - 1; the base for k = 0); the last node ends the last one.
-    link = min(node, segments - 1) - 1
-    offset = [half if node == segments else -half, 0.0, 0.0]
-    if link < 0:
-        com_orientation = p.getBasePositionAndOrientation(rope.body, physicsClientId=client)[1]
-    else:
-        com_orientation = p.getLinkState(rope.body, link, physicsClientId=client)[1]
-    tcp_orientation = p.getLinkState(
-        arm.body, arm.tcp, computeForwardKinematics=True, physicsClientId=client
-    )[5]
-    relative = p.multiplyTransforms(
-        [0, 0, 0], p.invertTransform([0, 0, 0], com_orientation)[1], [0, 0, 0], tcp_orientation
-    )[1]
-    constraint = p.createConstraint(
-        arm.body,
-        arm.tcp,
-        rope.body,
-        link,
-        p.JOINT_FIXED if fixed else p.JOINT_POINT2POINT,
-        [0, 0, 0],
-        parentFramePosition=[0, 0, 0],
-        childFramePosition=offset,
-        parentFrameOrientation=[0, 0, 0, 1],
-        childFrameOrientation=relative,
-        physicsClientId=client,
-    )
-    p.changeConstraint(constraint, maxForce=scene.config.grasp_max_force_n, physicsClientId=client)
-    return constraint

@@ -121,3 +121,48 @@ class Scene:
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.client)
+
+    def hold(self, arm: Arm, node: int, rigid: bool) -> int:
+        """Constrain `arm`'s TCP to rope `node` where they are now, rigidly (position and
+        direction) or at a point, force-limited; the constraint's id."""
+        client, rope = self.client, self.rope
+        segments = rope.config.segments
+        half = rope.config.segment_length_m / 2
+        # Node k starts segment k (link k - 1; the base for k = 0); the last node ends the last one.
+        link = min(node, segments - 1) - 1
+        offset = [half if node == segments else -half, 0.0, 0.0]
+        if link < 0:
+            com_orientation = p.getBasePositionAndOrientation(rope.body, physicsClientId=client)[1]
+        else:
+            com_orientation = p.getLinkState(rope.body, link, physicsClientId=client)[1]
+        tcp_orientation = p.getLinkState(
+            arm.body, arm.tcp, computeForwardKinematics=True, physicsClientId=client
+        )[5]
+        relative = p.multiplyTransforms(
+            [0, 0, 0], p.invertTransform([0, 0, 0], com_orientation)[1], [0, 0, 0], tcp_orientation
+        )[1]
+        constraint = p.createConstraint(
+            arm.body,
+            arm.tcp,
+            rope.body,
+            link,
+            p.JOINT_FIXED if rigid else p.JOINT_POINT2POINT,
+            [0, 0, 0],
+            parentFramePosition=[0, 0, 0],
+            childFramePosition=offset,
+            parentFrameOrientation=[0, 0, 0, 1],
+            childFrameOrientation=relative,
+            physicsClientId=client,
+        )
+        p.changeConstraint(
+            constraint, maxForce=self.config.grasp_max_force_n, physicsClientId=client
+        )
+        return constraint
+
+    def let_go(self, hold: int) -> None:
+        """Remove the grasp `hold` (from `hold`)."""
+        p.removeConstraint(hold, physicsClientId=self.client)
+
+    def hold_force(self, hold: int) -> float:
+        """The force (N) the grasp `hold` exerts now."""
+        return float(np.linalg.norm(p.getConstraintState(hold, physicsClientId=self.client)[:3]))
