@@ -22,15 +22,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from tsmrpm_bench.records import Column, Observation, ObservationDefaults, Observed
 
 from tsmrpm import polyline_distance, trace_rope
 
+if TYPE_CHECKING:  # the environments' extra: imported where a space is made
+    import gymnasium
+
 CAMERAS = ("nodes", "overhead", "oblique", "custom")
 MAX_PIXELS = 1920 * 1080
+MAX_CLOUD_POINTS = 1024  # a cloud in the Gymnasium observation (320 x 240 sees about 200)
 
 
 class Unobserved(RuntimeError):
@@ -202,6 +206,39 @@ class CameraObservation(ObservationDefaults):
         observation = Observation(noisy, rope_length_m, root_pose)
         measured = {"cloud_points": len(nodes) - 1, "trace_distance_m": None, "trace_error": ""}
         return Observed(observation, np.arange(len(nodes)), nodes, measured=measured)
+
+    def space(self, nodes: int, dim: int) -> gymnasium.spaces.Space:
+        """A Dict of ``cloud`` (MAX_CLOUD_POINTS, dim: the root, then the cloud, zero beyond
+        it; a larger cloud is subsampled evenly), ``seen`` (1 where ``cloud`` holds a point),
+        ``rope`` (the rope traced in it, nodes x dim; zero where tracing failed) and
+        ``traced``."""
+        from gymnasium import spaces
+
+        return spaces.Dict(
+            {
+                "cloud": spaces.Box(-np.inf, np.inf, (MAX_CLOUD_POINTS, dim), np.float64),
+                "seen": spaces.MultiBinary(MAX_CLOUD_POINTS),
+                "rope": spaces.Box(-np.inf, np.inf, (nodes, dim), np.float64),
+                "traced": spaces.MultiBinary(1),
+            }
+        )
+
+    def encode(self, observed: Observed, nodes: int) -> dict[str, np.ndarray]:
+        """`observed` as `space` holds it."""
+        observation = observed.observation
+        points = observation.points
+        if len(points) > MAX_CLOUD_POINTS:  # the root, then the cloud evenly subsampled
+            kept = np.linspace(1, len(points) - 1, MAX_CLOUD_POINTS - 1).round().astype(int)
+            points = points[np.concatenate([[0], kept])]
+        cloud = np.zeros((MAX_CLOUD_POINTS, points.shape[1]))
+        cloud[: len(points)] = points
+        seen = np.zeros(MAX_CLOUD_POINTS, dtype=np.int8)
+        seen[: len(points)] = 1
+        traced = observation.rope is not None or observation.ordered
+        rope = np.zeros((nodes, points.shape[1]))
+        if traced:
+            rope[:] = observation.rope if observation.rope is not None else observation.points
+        return {"cloud": cloud, "seen": seen, "rope": rope, "traced": np.array([traced], np.int8)}
 
 
 def with_root(nodes: np.ndarray, cloud: np.ndarray) -> np.ndarray:

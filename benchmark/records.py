@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from pathlib import Path
-from typing import Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 from tsmrpm_bench.errors import UserError
@@ -27,6 +27,9 @@ from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.records import Execution, Grasp, Motion, Step
 
 from tsmrpm import RPMConfig
+
+if TYPE_CHECKING:  # the environments' extra: imported where a space is made
+    import gymnasium
 
 
 class Status(StrEnum):
@@ -180,13 +183,36 @@ class ObservationModel(Protocol):
     ) -> Observed:
         """Observe the rope lying at `nodes` (N + 1, D); the root is seen exactly."""
 
+    def space(self, nodes: int, dim: int) -> gymnasium.spaces.Space:
+        """The Gymnasium space of what it observes of a rope of `nodes` nodes in `dim`
+        dimensions."""
+
+    def encode(self, observed: Observed, nodes: int) -> Any:
+        """`observed` as `space` holds it."""
+
 
 class ObservationDefaults:
-    """The defaults of an observation model's hooks: it does not see the scene, and measures
-    nothing of itself."""
+    """The defaults of an observation model's hooks: it does not see the scene, measures
+    nothing of itself, and has no Gymnasium space until it declares one (`space` and
+    `encode` raise NotImplementedError)."""
 
     needs_scene: ClassVar[bool] = False
     measured: ClassVar[tuple[Column, ...]] = ()
+
+    def space(self, nodes: int, dim: int) -> gymnasium.spaces.Space:
+        """The Gymnasium space of what this model observes of a rope of `nodes` nodes in
+        `dim` dimensions (the environments' observation of the rope)."""
+        raise NotImplementedError(
+            f"{type(self).__qualname__} declares no Gymnasium space: declare its `space` and "
+            "`encode` hooks to run it in the Gymnasium environments."
+        )
+
+    def encode(self, observed: Observed, nodes: int) -> Any:
+        """`observed` (of a rope of `nodes` nodes) as `space` holds it."""
+        raise NotImplementedError(
+            f"{type(self).__qualname__} declares no Gymnasium encoding: declare its `space` and "
+            "`encode` hooks to run it in the Gymnasium environments."
+        )
 
 
 @dataclass(frozen=True)
@@ -236,6 +262,24 @@ class NodeObservation(ObservationDefaults):
         noisy[0] = nodes[0]  # where the root gripper holds the rope: known exactly
         observation = Observation(noisy[kept], rope_length_m, root_pose)
         return Observed(observation=observation, node_indices=kept, nodes=nodes)
+
+    def space(self, nodes: int, dim: int) -> gymnasium.spaces.Space:
+        """A Dict of ``points`` (nodes, dim), root first, zero where dropped, and ``seen``
+        (1 where observed): one space whatever the drop fraction, so that swept settings
+        share it."""
+        from gymnasium import spaces
+
+        points = spaces.Box(-np.inf, np.inf, (nodes, dim), np.float64)
+        return spaces.Dict({"points": points, "seen": spaces.MultiBinary(nodes)})
+
+    def encode(self, observed: Observed, nodes: int) -> dict[str, np.ndarray]:
+        """`observed` as `space` holds it."""
+        observation = observed.observation
+        points = np.zeros((nodes, observation.dim))
+        points[observed.node_indices] = observation.points
+        seen = np.zeros(nodes, dtype=np.int8)
+        seen[observed.node_indices] = 1
+        return {"points": points, "seen": seen}
 
 
 @dataclass(frozen=True)
