@@ -153,7 +153,7 @@ def camera_cost(states: int = 5, placement: str = "overhead") -> dict:
     }
 
 
-def env_steps_per_second(steps: int = 200, env_id: str = "tsmrpm/Straighten-v0") -> dict:
+def env_steps_per_second(steps: int = 200, env_id: str = "tsmrpm/Straighten-v1") -> dict:
     """Steps per second of a Gymnasium environment under a random policy (actions drawn from
     its action space, seeded), resets and the end-of-episode scores included; the
     demonstration is recorded before the clock starts."""

@@ -151,12 +151,12 @@ def test_the_loop_environment_gives_the_sweeps_row_for_a_method_as_policy(config
     import gymnasium
     from tsmrpm_bench.envs import MethodPolicy
 
-    env = gymnasium.make("tsmrpm/Loop-v0").unwrapped
+    env = gymnasium.make("tsmrpm/Loop-v1").unwrapped
     try:
         episode = MethodPolicy(env, "tsm-rpm-anchored").episode({"state": 3})
     finally:
         env.close()
-    assert env.observation_space.shape == (31, 3)
+    assert env.observation_space["rope"]["points"].shape == (31, 3)
     with Scene(config.simulation) as scene:
         (outcome,) = run_trial(config.trial(3), demonstration, scene, ("tsm-rpm-anchored",))
     timing = {"registration_s", "wall_s"}
