@@ -622,13 +622,13 @@ class RopeEnv(gymnasium.Env):
         return {"position": position.astype(np.float64), "yaw": np.array([yaw]), "held": held}
 
     def _info(self) -> dict[str, Any]:
-        """The row's columns (unmeasured cells None): at the end all of them, before it
-        those that name the trial, and the simulation's steps so far."""
+        """The columns that name the trial and the simulation's steps so far, of one type each
+        (so that vectors of environments stack them); at the end the ``row`` too."""
         assert self._run is not None
-        if self.outcome is not None:
-            return {name: _plain(value) for name, value in self.outcome.row.items()}
         info = {name: _plain(value) for name, value in self.recorder.base.items()}
         info.update(method=self.method, sim_steps=len(self._run.distances))
+        if self.outcome is not None:
+            info["row"] = self.outcome.row
         return info
 
     # -- checks ------------------------------------------------------------------------------
@@ -736,7 +736,7 @@ class LegacyInterface(gymnasium.Wrapper):
         self._waypoints = 0
         return self._rope(observation), info
 
-    def step(self, action):
+    def _step(self, action):
         fields = self._checked(action)
         env = self.rope_env
         free = ArmCommand(fields[:3].copy(), float(fields[3]))
@@ -755,6 +755,12 @@ class LegacyInterface(gymnasium.Wrapper):
             observation, gained, terminated, truncated, info = env.truncate()
             reward += gained
         return self._rope(observation), reward, terminated, truncated, info
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self._step(action)
+        if "row" in info:  # version 0's info at the end: the row's columns, unmeasured None
+            info = {name: _plain(value) for name, value in info["row"].items()}
+        return observation, reward, terminated, truncated, info
 
     def _rope(self, observation: dict[str, Any]) -> Any:
         rope = observation["rope"]

@@ -170,8 +170,9 @@ def env_steps_per_second(steps: int = 200, env_id: str = "tsmrpm/Straighten-v1")
         _, _, terminated, truncated, info = env.step(env.action_space.sample())
         if terminated or truncated:
             episodes += 1
-            ticks += info["sim_steps"] or 0
-            statuses[info["status"]] = statuses.get(info["status"], 0) + 1
+            ticks += info["sim_steps"]
+            status = str(info["row"]["status"])
+            statuses[status] = statuses.get(status, 0) + 1
             env.reset()
     seconds = time.perf_counter() - started
     env.close()

@@ -166,10 +166,10 @@ def test_the_observation_holds_the_grippers_and_the_step_and_an_episode_ends_in_
     assert terminated and not truncated
     assert (observation["step"], observation["in_step"]) == (1, 0)
     names = [column.name for column in columns_of(TASKS.get("straighten"))]
-    assert list(info) == names
-    assert info["status"] == "ok" and info["grasp_index"] == 20 and info["method"] == "policy"
-    assert info["sim_steps"] > 0 and info["distortion_m2"] > 0
-    row = smoke.row()
+    row = info["row"]
+    assert list(row) == names and row == smoke.row()
+    assert row["status"] == "ok" and row["grasp_index"] == 20 and row["method"] == "policy"
+    assert info["sim_steps"] == row["sim_steps"] > 0 and row["distortion_m2"] > 0
     expected = smoke.task.reward(row)
     assert expected == pytest.approx(-1e5 * row["distortion_m2"])
     assert reward != expected  # the shaped term of the last move is added
@@ -188,7 +188,7 @@ def test_the_spec_limit_truncates_and_scores():
             assert not (terminated or truncated)
         _, _, terminated, truncated, info = env.step(action(*free_end))
         assert truncated and not terminated
-        assert info["status"] == "ok" and info["distortion_m2"] is not None
+        assert info["row"]["status"] == "ok" and info["row"]["distortion_m2"] is not None
     finally:
         env.close()
 
@@ -218,8 +218,9 @@ def test_the_sweeps_rules_end_a_grasp_of_the_held_root():
         observation, _ = env.reset(options={"state": 11})
         root = observation["rope"]["points"][0]
         _, reward, terminated, _, info = env.step(action(*root, grasp=0))
-        assert terminated and info["status"] == "unplannable"
-        assert "the root" in info["error"] and info["sim_steps"] is None
+        row = info["row"]
+        assert terminated and row["status"] == "unplannable"
+        assert "the root" in row["error"] and row["sim_steps"] is None
         assert reward < 0
     finally:
         env.close()
@@ -247,8 +248,12 @@ def test_vectors_of_environments_step():
         observations, _ = vector.reset(seed=0)
         assert observations["rope"]["points"].shape == (2, 21, 2)
         vector.action_space.seed(0)
-        observations, rewards, *_ = vector.step(vector.action_space.sample())
+        for _ in range(6):  # episodes end in both, at different actions
+            observations, rewards, terminated, truncated, infos = vector.step(
+                vector.action_space.sample()
+            )
         assert observations["grippers"]["free"]["held"].shape == (2,) and rewards.shape == (2,)
+        assert infos["sim_steps"].dtype.kind == "i"
     finally:
         vector.close()
 
