@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, field
 from dataclasses import fields as dataclass_fields
 from enum import StrEnum
 from pathlib import Path
-from typing import Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 from tsmrpm_bench.errors import UserError
@@ -29,6 +29,9 @@ from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.sim.records import Execution, Grasp, Motion, Step
 
 from tsmrpm import RPMConfig
+
+if TYPE_CHECKING:  # the environments' extra: imported where a space is made
+    import gymnasium
 
 
 class Status(StrEnum):
@@ -203,10 +206,19 @@ class ObservationModel(Protocol):
     def report_figures(self, trials: Any, config: Any, demo: Any, folder: Path) -> Any:
         """The report's figures of this observation, as `report.Figures`."""
 
+    def space(self, nodes: int, dim: int) -> gymnasium.spaces.Space:
+        """The Gymnasium space of what it observes of a rope of `nodes` nodes in `dim`
+        dimensions."""
+
+    def encode(self, observed: Observed, nodes: int) -> Any:
+        """`observed` as `space` holds it."""
+
 
 class ObservationDefaults:
     """The defaults of an observation model's hooks: it does not see the scene, measures
-    nothing of itself, its config table is its fields, and the report says nothing of it."""
+    nothing of itself, its config table is its fields, the report says nothing of it, and it
+    has no Gymnasium space until it declares one (`space` and `encode` raise
+    NotImplementedError)."""
 
     needs_scene: ClassVar[bool] = False
     measured: ClassVar[tuple[Column, ...]] = ()
@@ -239,6 +251,21 @@ class ObservationDefaults:
     def report_figures(self, trials: Any, config: Any, demo: Any, folder: Path) -> Any:
         return None
 
+    def space(self, nodes: int, dim: int) -> gymnasium.spaces.Space:
+        """The Gymnasium space of what this model observes of a rope of `nodes` nodes in
+        `dim` dimensions (the environments' observation of the rope)."""
+        raise NotImplementedError(
+            f"{type(self).__qualname__} declares no Gymnasium space: declare its `space` and "
+            "`encode` hooks to run it in the Gymnasium environments."
+        )
+
+    def encode(self, observed: Observed, nodes: int) -> Any:
+        """`observed` (of a rope of `nodes` nodes) as `space` holds it."""
+        raise NotImplementedError(
+            f"{type(self).__qualname__} declares no Gymnasium encoding: declare its `space` and "
+            "`encode` hooks to run it in the Gymnasium environments."
+        )
+
 
 def expected_type(default: Any, value: Any) -> str | None:
     """What a setting whose default is `default` must be, where `value` is not that; None
@@ -264,7 +291,8 @@ OBSERVATIONS: Registry[type[ObservationModel]] = Registry("observation")
 # An observation model's hooks (the kind is new in version 0.7: all are required, and
 # `ObservationDefaults` gives all but these three).
 OBSERVATION_HOOKS = ("name", "columns", "observe", "needs_scene", "measured", "settings_of",
-                     "configured", "registration_note", "report_figures")  # fmt: skip
+                     "configured", "registration_note", "report_figures", "space",
+                     "encode")  # fmt: skip
 
 
 def register_observation(model: type[ObservationModel]) -> type[ObservationModel]:
@@ -344,6 +372,24 @@ class NodeObservation(ObservationDefaults):
         noisy[0] = nodes[0]  # where the root gripper holds the rope: known exactly
         observation = Observation(noisy[kept], rope_length_m, root_pose)
         return Observed(observation=observation, node_indices=kept, nodes=nodes)
+
+    def space(self, nodes: int, dim: int) -> gymnasium.spaces.Space:
+        """A Dict of ``points`` (nodes, dim), root first, zero where dropped, and ``seen``
+        (1 where observed): one space whatever the drop fraction, so that swept settings
+        share it."""
+        from gymnasium import spaces
+
+        points = spaces.Box(-np.inf, np.inf, (nodes, dim), np.float64)
+        return spaces.Dict({"points": points, "seen": spaces.MultiBinary(nodes)})
+
+    def encode(self, observed: Observed, nodes: int) -> dict[str, np.ndarray]:
+        """`observed` as `space` holds it."""
+        observation = observed.observation
+        points = np.zeros((nodes, observation.dim))
+        points[observed.node_indices] = observation.points
+        seen = np.zeros(nodes, dtype=np.int8)
+        seen[observed.node_indices] = 1
+        return {"points": points, "seen": seen}
 
 
 @dataclass(frozen=True)

@@ -153,7 +153,7 @@ def camera_cost(states: int = 5, placement: str = "overhead") -> dict:
     }
 
 
-def env_steps_per_second(steps: int = 200, env_id: str = "tsmrpm/Straighten-v0") -> dict:
+def env_steps_per_second(steps: int = 200, env_id: str = "tsmrpm/Straighten-v1") -> dict:
     """Steps per second of a Gymnasium environment under a random policy (actions drawn from
     its action space, seeded), resets and the end-of-episode scores included; the
     demonstration is recorded before the clock starts."""
@@ -170,8 +170,9 @@ def env_steps_per_second(steps: int = 200, env_id: str = "tsmrpm/Straighten-v0")
         _, _, terminated, truncated, info = env.step(env.action_space.sample())
         if terminated or truncated:
             episodes += 1
-            ticks += info["sim_steps"] or 0
-            statuses[info["status"]] = statuses.get(info["status"], 0) + 1
+            ticks += info["sim_steps"]
+            status = str(info["row"]["status"])
+            statuses[status] = statuses.get(status, 0) + 1
             env.reset()
     seconds = time.perf_counter() - started
     env.close()

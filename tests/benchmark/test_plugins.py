@@ -315,7 +315,9 @@ def test_a_trial_runs_in_the_scene_of_the_config_s_engine(tmp_path):
 
 
 # The generic parts of the harness: they iterate over the plug-ins and name none.
-GENERIC = ["config.py", "sweep.py", "trial.py", "run_folder.py", "compare.py", "envs.py",
+GENERIC = ["config.py", "sweep.py", "trial.py", "run_folder.py", "compare.py",
+           "envs/__init__.py", "envs/spaces.py", "envs/rope_env.py", "envs/policy.py",
+           "envs/legacy.py",
            "cli.py", "show.py", "workers.py", "cluster.py", "demonstration.py",
            "report/__init__.py", "report/tables.py", "report/conditions.py",
            "report/plots.py", "report/figures.py", "report/replays.py"]  # fmt: skip
