@@ -635,9 +635,27 @@ def _simulation(table: dict, source: str, defaults: SimConfig) -> SimConfig:
     rope = simulation.pop("rope", {})
     if not isinstance(rope, dict):
         raise ConfigError(f"{source}: [simulation.rope] must be a table")
+    _check_engine_settings(
+        simulation.get("engine", defaults.engine),
+        [*simulation, *(f"rope.{key}" for key in rope)],
+        source,
+    )
     rope = _dataclass(RopeConfig, rope, source, "simulation.rope", **_fields(defaults.rope))
     others = {k: v for k, v in _fields(defaults).items() if k != "rope"}
     return _dataclass(SimConfig, simulation, source, "simulation", rope=rope, **others)
+
+
+def _check_engine_settings(engine: str, keys: list[str], source: str) -> None:
+    """Refuse a setting of [simulation] that only another engine uses."""
+    chosen = ENGINES.get(engine)
+    for name in ENGINES.names():
+        other = ENGINES.get(name)
+        for key in keys:
+            if other is not chosen and key in other.own_settings and key not in chosen.own_settings:
+                raise ConfigError(
+                    f"{source}: simulation.{key} is a setting of the {other.name} engine, and "
+                    f"this config's engine is {chosen.name}"
+                )
 
 
 def _fields(record: Any) -> dict[str, Any]:

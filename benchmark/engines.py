@@ -43,6 +43,11 @@ class Engine(Protocol):
         """The distribution that simulates (its version is in every run's provenance, and a
         Dask worker must have the client's)."""
 
+    @property
+    def own_settings(self) -> tuple[str, ...]:
+        """The `SimConfig` settings only this engine uses ("solver_iterations",
+        "rope.joint_damping"): a config of another engine that sets one is refused."""
+
     def scene(self, config: SimConfig, gui: bool = False) -> Scene:
         """A scene for `config` (a context manager with `close`), the world loaded on its
         first `build`; `gui` shows it in a window where the engine can."""
@@ -98,6 +103,16 @@ class PyBullet:
 
     name: str = "pybullet"
     package: str = "pybullet"
+    # The settings only Bullet's solver and multibody use ([simulation] and [simulation.rope]).
+    own_settings: tuple[str, ...] = (
+        "solver_iterations",
+        "solver_residual_threshold",
+        "rope.bending_friction_nm",
+        "rope.rolling_friction",
+        "rope.spinning_friction",
+        "rope.linear_damping",
+        "rope.angular_damping",
+    )
 
     def scene(self, config: SimConfig, gui: bool = False) -> Scene:
         from tsmrpm_bench.sim import scene
@@ -105,4 +120,20 @@ class PyBullet:
         return scene.Scene(config, gui=gui)
 
 
+@dataclass(frozen=True)
+class MuJoCo:
+    """MuJoCo's rope of rigid segments on ball joints and the arms' kinematics from the URDF
+    (`sim.mujoco_scene.MujocoScene`), headless."""
+
+    name: str = "mujoco"
+    package: str = "mujoco"
+    own_settings: tuple[str, ...] = ()
+
+    def scene(self, config: SimConfig, gui: bool = False) -> Scene:
+        from tsmrpm_bench.sim import mujoco_scene
+
+        return mujoco_scene.MujocoScene(config, gui=gui)
+
+
 register_engine(PyBullet())
+register_engine(MuJoCo())
