@@ -160,6 +160,7 @@ def _run_parser(add_command: Callable[..., argparse.ArgumentParser]) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from tsmrpm_bench.engines import import_engine
     from tsmrpm_bench.run_folder import RunFolder
     from tsmrpm_bench.sweep import write_states
 
@@ -175,6 +176,7 @@ def _run(args: argparse.Namespace) -> int:
             path = write_states(config, ids, args.out)
         print(f"{_counts(config, ids)} = {len(ids) * methods} rows; wrote {path}")
         return 0
+    import_engine(config.simulation)  # a missing simulator is said before any work
     _compile_registration()
     info = _sweep(args, config, ids)
     statuses = ", ".join(f"{k} {v}" for k, v in sorted(info["statuses"].items()))
@@ -527,7 +529,7 @@ def _reachability_parser(add_command: Callable[..., argparse.ArgumentParser]) ->
         "--method",
         choices=REACHABILITY_METHODS,
         default=REACHABILITY_METHODS[-1],
-        help="whose plans (default %(default)s)",
+        help="whose plans",
     )
     reach.add_argument(
         "--config", default=DEFAULT_CONFIG, help="a TOML file or shipped config: its grid"

@@ -63,6 +63,14 @@ def open_scene(config: SimConfig, gui: bool = False) -> Scene:
     return ENGINES.get(config.engine).scene(config, gui)
 
 
+def import_engine(config: SimConfig) -> None:
+    """Import the package of `config`'s engine: ModuleNotFoundError where it is not
+    installed."""
+    import importlib
+
+    importlib.import_module(ENGINES.get(config.engine).package)
+
+
 def packages() -> tuple[str, ...]:
     """The distributions of the registered engines."""
     return tuple(dict.fromkeys(ENGINES.get(name).package for name in ENGINES.names()))

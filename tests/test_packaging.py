@@ -141,7 +141,7 @@ def test_the_library_alone_imports_and_registers_in_a_fresh_environment(bare_pyt
 @pytest.mark.parametrize(
     "command",
     [
-        ["run", "--dry-run"],
+        ["run", "--limit", "1"],  # a dry run needs no simulator: it lists the trials
         ["report", "results/paper"],
         ["show", "--trial", "11", "--png", "strip.png"],
         ["reachability"],

@@ -62,7 +62,8 @@ def test_report_builds_its_table_from_the_task_scores(two_step_run, capsys):
     assert "middle error (mm), mean ± sd" in table and "severed" in table
     assert "overstretched" not in table and "| paper |" not in table
     report = (two_step_run / "report.md").read_text()
-    assert "the paper's Table I is of the straighten task, not pull-middle" in report
+    # A task without a reference (`Task.reference`) is not set beside the paper's Table I.
+    assert "paper.toml" not in report and "The paper's rows" not in report
     assert "`middle_error_m`" in (two_step_run / "README.md").read_text()
 
 
