@@ -9,7 +9,7 @@ PIP_INSTALL := PYTHONWARNINGS="ignore:Editable installation" \
 	$(BIN)/python -m pip install --quiet --constraint $(CONSTRAINTS)
 # What `make bench` needs, and what `make test` adds to it.
 BENCH_EXTRAS := bench
-ALL_EXTRAS := bench,dask,gym,test,docs,dev
+ALL_EXTRAS := bench,dask,gym,mujoco,test,docs,dev
 # The packages' folders: a file added to or removed from one changes its time, and the
 # editable install links the files anew.
 PACKAGE_DIRS := tsmrpm benchmark benchmark/diagnostics sim assets $(wildcard assets/*/) configs

@@ -338,6 +338,7 @@ def _show_parser(add_command: Callable[..., argparse.ArgumentParser]) -> None:
 def _show(args: argparse.Namespace) -> int:
     import tempfile
 
+    from tsmrpm_bench.engines import ENGINES
     from tsmrpm_bench.methods import METHODS
     from tsmrpm_bench.show import gui_unavailable, run_of, show
 
@@ -357,6 +358,12 @@ def _show(args: argparse.Namespace) -> int:
         METHODS.get(method)
     if args.gui and (reason := gui_unavailable()):
         raise UsageError(reason)
+    engine = ENGINES.get(config.simulation.engine)
+    if (args.gui or args.gif or args.png) and not engine.renders:
+        raise UsageError(
+            f"the {engine.name} engine's scene renders no images here: run show without "
+            "--gui, --gif and --png to print the trial's row"
+        )
     with tempfile.TemporaryDirectory() as scratch:
         demos = args.demos or run_demos or Path(scratch)
         results = show(config, demos, args.trial, methods, args.gui, args.gif, args.png, args.view)
@@ -741,6 +748,7 @@ EXTRA_OF_MODULE = {
     **dict.fromkeys(["pybullet", "pandas", "matplotlib", "PIL", "threadpoolctl"], "bench"),
     **dict.fromkeys(["dask", "distributed"], "dask"),
     "gymnasium": "gym",
+    "mujoco": "mujoco",
 }
 
 

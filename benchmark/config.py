@@ -315,6 +315,13 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
         sweep=tuple(sweep),
         task_settings=task_settings,
     )
+    engine = ENGINES.get(config.simulation.engine)
+    if config.observation.needs_scene and not engine.renders:
+        raise ConfigError(
+            f"{source}: the {config.observation.name} observation renders the scene, which the "
+            f"{engine.name} engine's scene does not: observe the nodes, or run on an engine "
+            "that renders"
+        )
     states = len(config.states)
     if config.trials is not None and max(config.trials) >= states:
         raise ConfigError(

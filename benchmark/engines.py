@@ -44,6 +44,11 @@ class Engine(Protocol):
         Dask worker must have the client's)."""
 
     @property
+    def renders(self) -> bool:
+        """Whether its scene renders images (a camera's depth, the report's replays, `show`'s
+        frames), through `sim.render` and `sim.camera`."""
+
+    @property
     def own_settings(self) -> tuple[str, ...]:
         """The `SimConfig` settings only this engine uses ("solver_iterations",
         "rope.joint_damping"): a config of another engine that sets one is refused."""
@@ -111,6 +116,7 @@ class PyBullet:
 
     name: str = "pybullet"
     package: str = "pybullet"
+    renders: bool = True
     # The settings only Bullet's solver and multibody use ([simulation] and [simulation.rope]).
     own_settings: tuple[str, ...] = (
         "solver_iterations",
@@ -135,6 +141,7 @@ class MuJoCo:
 
     name: str = "mujoco"
     package: str = "mujoco"
+    renders: bool = False  # its offscreen renderer is not wired to sim.render and sim.camera
     own_settings: tuple[str, ...] = ()
 
     def scene(self, config: SimConfig, gui: bool = False) -> Scene:

@@ -153,9 +153,7 @@ class MujocoArm:
             if np.linalg.norm(error_position) < 1e-7 and np.linalg.norm(error_rotation) < 1e-6:
                 break
             mujoco.mj_comPos(self.model, self.data)  # the joints' axes, which the Jacobian reads
-            mujoco.mj_jacBody(
-                self.model, self.data, jacobian_position, jacobian_rotation, self.tcp
-            )
+            mujoco.mj_jacBody(self.model, self.data, jacobian_position, jacobian_rotation, self.tcp)
             jacobian = np.vstack([jacobian_position, jacobian_rotation])
             error = np.concatenate([error_position, error_rotation])
             step = jacobian.T @ np.linalg.solve(
@@ -241,7 +239,10 @@ class MujocoScene:
         assert data is not None
         mujoco.mj_resetData(model, data)
         origin, rotation = root_frame(root_pose)
-        arms = (self.root_arm, self.config.root_arm_base), (self.free_arm, self.config.free_arm_base)
+        arms = (
+            (self.root_arm, self.config.root_arm_base),
+            (self.free_arm, self.config.free_arm_base),
+        )
         for arm, (x, y, yaw) in arms:
             bx, by = origin + rotation @ [x, y]
             arm.place((float(bx), float(by), root_pose[2] + yaw))
@@ -348,7 +349,9 @@ def _compiled(config: SimConfig, fixtures: tuple[Cylinder, ...]) -> mujoco.MjMod
             contype=_WORLD,
             conaffinity=_ROPE,
         )
-    shape = mujoco.mjtGeom.mjGEOM_CAPSULE if rope.shape == "capsule" else mujoco.mjtGeom.mjGEOM_CYLINDER
+    shape = (
+        mujoco.mjtGeom.mjGEOM_CAPSULE if rope.shape == "capsule" else mujoco.mjtGeom.mjGEOM_CYLINDER
+    )
     length = rope.segment_length_m
     # As PyBullet's scene sets it: a cylinder's transverse inertia, isotropic, scaled.
     inertia = rope.inertia_scale * rope.segment_mass_kg * (3 * rope.radius_m**2 + length**2) / 12

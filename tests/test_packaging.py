@@ -194,7 +194,8 @@ def test_the_version_citation_and_licence_agree():
 
 
 @pytest.mark.parametrize(
-    "target, extras", [("bench", "'.[bench]'"), ("test", "'.[bench,dask,gym,test,docs,dev]'")]
+    "target, extras",
+    [("bench", "'.[bench]'"), ("test", "'.[bench,dask,gym,mujoco,test,docs,dev]'")],
 )
 def test_make_installs_the_pinned_set_with_the_extras_its_job_needs(target, extras):
     plan = subprocess.run(

@@ -14,7 +14,7 @@ import numpy as np
 from tsmrpm_bench.camera import Unobserved
 from tsmrpm_bench.config import BenchConfig, load_config
 from tsmrpm_bench.demonstration import load_or_record, record
-from tsmrpm_bench.engines import open_scene
+from tsmrpm_bench.engines import ENGINES, open_scene
 from tsmrpm_bench.envs.spaces import (
     Workspace,
     action_space,
@@ -165,6 +165,12 @@ class RopeEnv(gymnasium.Env):
         load_plugins(self.config.plugins)
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"Expected `render_mode` None or 'rgb_array', got {render_mode!r}.")
+        engine = ENGINES.get(self.config.simulation.engine)
+        if render_mode is not None and not engine.renders:
+            raise ValueError(
+                f"Expected `render_mode` None: the {engine.name} engine's scene renders no "
+                "images here."
+            )
         for name, value in (("shaping", shaping), ("penalty", penalty)):
             if not np.isfinite(value):
                 raise ValueError(f"Expected `{name}` to be a finite number, got {value!r}.")

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
-from tsmrpm_bench.engines import packages
+from tsmrpm_bench.engines import ENGINES, packages
 from tsmrpm_bench.methods import METHODS
 
 
@@ -53,6 +53,11 @@ def replayable(config, demo, trials, files: tuple[str, ...], shown: object = Tru
         )
     if config is None or demo is None:
         return "The trial figures need the run's run.json and demos/; this folder lacks them."
+    if not ENGINES.get(config.simulation.engine).renders:
+        return (
+            f"The figures that replay a trial ({', '.join(files)}) are left out: the "
+            f"{config.simulation.engine} engine's scene renders no images here."
+        )
     if shown is None:
         return "No trial ran ok with every method, so no trial is shown."
     if unknown := sorted(set(trials["method"]) - set(METHODS.names())):

@@ -321,8 +321,8 @@ GENERIC = ["config.py", "sweep.py", "trial.py", "run_folder.py", "compare.py",
            "cli.py", "show.py", "workers.py", "cluster.py", "demonstration.py",
            "report/__init__.py", "report/tables.py", "report/conditions.py",
            "report/plots.py", "report/figures.py", "report/replays.py"]  # fmt: skip
-# What a generic module may name: the bench extra's dependency, in the install hint.
-ALLOWED = {"cli.py": {"pybullet"}}
+# What a generic module may name: the extras' dependencies, in the install hint.
+ALLOWED = {"cli.py": {"pybullet", "mujoco"}}
 
 
 @pytest.mark.parametrize("module", GENERIC)
