@@ -1,0 +1,79 @@
+"""Both engines behind the one trial path: a config names its engine, and every part (the
+sweep, the report, compare, the environments) runs on either, naming none."""
+
+import gymnasium
+import pytest
+from gymnasium.utils.env_checker import check_env
+from tsmrpm_bench.cli import main
+from tsmrpm_bench.config import ConfigError, parse_config
+
+from tests.benchmark.test_sweep import read_csv, without_timing
+
+STATES = [11, 517, 1500, 2121, 4444, 7349]  # smoke states; in PyBullet TPS-RPM severs in 517, 2121
+
+
+@pytest.fixture(scope="module")
+def mujoco_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("mujoco")
+    config = folder / "mujoco.toml"
+    config.write_text(
+        f'[run]\nmethods = ["tps-rpm", "tsm-rpm"]\ntrials = {STATES}\n'
+        '[simulation]\nengine = "mujoco"\n'
+    )
+    out = folder / "out"
+    assert main(["run", "--config", str(config), "--out", str(out), "--workers", "2"]) == 0
+    return config, out
+
+
+def test_the_paper_s_trials_run_on_mujoco(mujoco_run):
+    _, out = mujoco_run
+    _, rows = read_csv(out / "trials.csv")
+    assert len(rows) == 2 * len(STATES) and {row["status"] for row in rows} == {"ok"}
+    tsm = [row for row in rows if row["method"] == "tsm-rpm"]
+    tps = [row for row in rows if row["method"] == "tps-rpm"]
+    assert not any(row["overstretched"] == "True" or row["severed"] == "True" for row in tsm)
+    severed = {row["trial_id"] for row in tps if row["severed"] == "True"}
+    overstretched = {row["trial_id"] for row in tps if row["overstretched"] == "True"}
+    assert {"517", "2121"} <= severed <= overstretched  # as in PyBullet: an overstretching plan
+
+
+def test_a_mujoco_run_gives_the_same_rows_on_one_worker(mujoco_run, tmp_path):
+    config, out = mujoco_run
+    again = tmp_path / "again"
+    assert main(["run", "--config", str(config), "--out", str(again), "--workers", "1"]) == 0
+    _, first = read_csv(out / "trials.csv")
+    _, second = read_csv(again / "trials.csv")
+    assert [without_timing(row) for row in first] == [without_timing(row) for row in second]
+
+
+def test_a_mujoco_run_is_reported_and_says_it_replays_no_trial(mujoco_run):
+    _, out = mujoco_run
+    assert main(["report", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    assert "the mujoco engine's scene renders no images here" in report
+    assert "simulation.engine = mujoco (paper.toml: none)" in report
+
+
+def test_a_setting_of_one_engine_is_refused_in_a_config_of_the_other():
+    with pytest.raises(ConfigError, match="simulation.solver_iterations is a setting of the "
+                       "pybullet engine, and this config's engine is mujoco"):  # fmt: skip
+        parse_config({"simulation": {"engine": "mujoco", "solver_iterations": 20}})
+    with pytest.raises(ConfigError, match="rope.rolling_friction is a setting of the pybullet"):
+        parse_config({"simulation": {"engine": "mujoco", "rope": {"rolling_friction": 0.01}}})
+    shared = parse_config({"simulation": {"engine": "mujoco", "rope": {"joint_damping": 2e-4}}})
+    assert shared.simulation.rope.joint_damping == 2e-4  # a setting both engines use
+    with pytest.raises(ConfigError, match="the camera observation renders the scene"):
+        parse_config({"simulation": {"engine": "mujoco"}, "observation": {"model": "camera"}})
+
+
+def test_the_environment_runs_on_mujoco():
+    import tsmrpm_bench.envs  # noqa: F401 - registers the ids
+
+    config = parse_config(
+        {"run": {"methods": ["tsm-rpm"], "trials": [11, 517]}, "simulation": {"engine": "mujoco"}}
+    )
+    env = gymnasium.make("tsmrpm/Straighten-v1", config=config)
+    try:
+        check_env(env.unwrapped, skip_render_check=True)
+    finally:
+        env.close()
