@@ -316,6 +316,16 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
         task_settings=task_settings,
     )
     engine = ENGINES.get(config.simulation.engine)
+    if config.simulation.rope.segments > engine.max_segments:
+        raise ConfigError(
+            f"{source}: simulation.rope.segments is {config.simulation.rope.segments}; the "
+            f"{engine.name} engine keeps at most {engine.max_segments} right"
+            + "".join(
+                f"; {other.name} takes up to {other.max_segments}"
+                for other in map(ENGINES.get, ENGINES.names())
+                if other.max_segments >= config.simulation.rope.segments
+            )  # fmt: skip
+        )
     if config.observation.needs_scene and not engine.renders:
         raise ConfigError(
             f"{source}: the {config.observation.name} observation renders the scene, which the "

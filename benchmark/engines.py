@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 from tsmrpm_bench.plugins import Registry
-from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.config import MAX_SEGMENTS, PYBULLET_MAX_SEGMENTS, SimConfig
 from tsmrpm_bench.sim.engine import Scene
 
 DEFAULT_ENGINE = SimConfig().engine
@@ -47,6 +47,10 @@ class Engine(Protocol):
     def renders(self) -> bool:
         """Whether its scene renders images (a camera's depth, the report's replays, `show`'s
         frames), through `sim.render` and `sim.camera`."""
+
+    @property
+    def max_segments(self) -> int:
+        """The most segments of a rope it keeps right."""
 
     @property
     def own_settings(self) -> tuple[str, ...]:
@@ -117,6 +121,7 @@ class PyBullet:
     name: str = "pybullet"
     package: str = "pybullet"
     renders: bool = True
+    max_segments: int = PYBULLET_MAX_SEGMENTS
     # The settings only Bullet's solver and multibody use ([simulation] and [simulation.rope]).
     own_settings: tuple[str, ...] = (
         "solver_iterations",
@@ -142,6 +147,7 @@ class MuJoCo:
     name: str = "mujoco"
     package: str = "mujoco"
     renders: bool = False  # its offscreen renderer is not wired to sim.render and sim.camera
+    max_segments: int = MAX_SEGMENTS
     own_settings: tuple[str, ...] = ()
 
     def scene(self, config: SimConfig, gui: bool = False) -> Scene:

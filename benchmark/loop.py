@@ -42,7 +42,7 @@ from tsmrpm_bench.tasks import (
 from tsmrpm import knot_type, shape_distortion
 
 # 30 capsules of 2 cm (60 cm), 4 mm thick, colliding with each other: PyBullet keeps the
-# state of at most 31 segments right (sim.config.MAX_SEGMENTS).
+# state of at most 31 segments right (sim.config.PYBULLET_MAX_SEGMENTS).
 LOOP_ROPE = RopeConfig(
     segments=30, segment_length_m=0.02, radius_m=0.004, shape="capsule", self_collision=True
 )

@@ -10,11 +10,13 @@ from dataclasses import dataclass, field
 from tsmrpm._validation import check_config_fields, check_field_ranges
 
 OVERSTRETCH_ROUNDING_M = 1e-9
+# The most segments a rope may have; an engine may keep fewer right (`Engine.max_segments`).
+MAX_SEGMENTS = 200
 # PyBullet (3.2.7) keeps a multibody's state in buffers of 128 position values: 7 for the base
 # and 4 for each spherical joint, so 31 segments fill 127. Measured beyond that: from 32
 # segments the base's velocity reads 1 m/s at rest, and from 34 placing the rope turns its
 # state into NaN.
-MAX_SEGMENTS = 31
+PYBULLET_MAX_SEGMENTS = 31
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import numpy as np
 import pybullet as p
 from tsmrpm_bench.assets import table_urdf
 from tsmrpm_bench.sim.arm import Arm
-from tsmrpm_bench.sim.config import SimConfig
+from tsmrpm_bench.sim.config import PYBULLET_MAX_SEGMENTS, SimConfig
 from tsmrpm_bench.sim.fixtures import add_fixture
 from tsmrpm_bench.sim.records import Cylinder, root_frame
 from tsmrpm_bench.sim.rope import Rope
@@ -39,6 +39,12 @@ class Scene:
     """
 
     def __init__(self, config: SimConfig = SimConfig(), gui: bool = False):
+        if config.rope.segments > PYBULLET_MAX_SEGMENTS:
+            raise ValueError(
+                f"Expected a rope of at most {PYBULLET_MAX_SEGMENTS} segments, got "
+                f"{config.rope.segments}: PyBullet's multibody state holds no more "
+                "(sim.config.PYBULLET_MAX_SEGMENTS)."
+            )
         self.config = config
         self.client = p.connect(p.GUI if gui else p.DIRECT)
         self._world: _World | None = None

@@ -142,3 +142,19 @@ def test_the_same_trial_is_identical_after_other_trials_and_in_a_fresh_scene(sce
     for other in (again, anew):
         np.testing.assert_array_equal(other.final_nodes, first.final_nodes)
         np.testing.assert_array_equal(other.gripper_distances, first.gripper_distances)
+
+
+def test_a_rope_of_60_segments_lies_at_rest_and_follows_a_pull():
+    # PyBullet keeps at most 31 segments right (sim.config.PYBULLET_MAX_SEGMENTS); MuJoCo's
+    # rope is not bound by that buffer.
+    from tsmrpm_bench.sim.config import RopeConfig
+
+    rope = RopeConfig(segments=60, segment_length_m=0.01, radius_m=0.004)  # 60 cm
+    config = SimConfig(engine="mujoco", rope=rope)
+    nodes = np.column_stack([np.arange(61) * rope.segment_length_m, np.zeros(61)])
+    with MujocoScene(config) as scene:
+        result = execute(scene, nodes, (0.0, 0.0, 0.0), 60, np.array([nodes[-1], [0.3, 0.3]]))
+    assert result.status == "ok" and not result.severed
+    lengths = np.linalg.norm(np.diff(result.final_nodes, axis=0), axis=1)
+    np.testing.assert_allclose(lengths, rope.segment_length_m, atol=1e-9)
+    assert np.linalg.norm(result.final_nodes[-1, :2] - [0.3, 0.3]) < 3e-3

@@ -6,8 +6,9 @@ from dataclasses import replace
 import numpy as np
 import pybullet as p
 import pytest
+from tsmrpm_bench.config import ConfigError, parse_config
 from tsmrpm_bench.loop import LOOP_SIMULATION
-from tsmrpm_bench.sim.config import MAX_SEGMENTS, RopeConfig, SimConfig
+from tsmrpm_bench.sim.config import PYBULLET_MAX_SEGMENTS, RopeConfig, SimConfig
 from tsmrpm_bench.sim.execute import Run
 from tsmrpm_bench.sim.records import Grasp, Motion, Step
 from tsmrpm_bench.sim.rope import Rope
@@ -124,17 +125,17 @@ def test_the_rope_lifted_by_its_end_hangs_still_with_its_segments_kept():
 def test_the_longest_rope_pybullet_keeps_right_is_the_longest_a_config_allows():
     client = p.connect(p.DIRECT)
     try:
-        for segments in (MAX_SEGMENTS, MAX_SEGMENTS + 1):
-            config = RopeConfig()
-            object.__setattr__(config, "segments", segments)  # past the config's check
-            rope = Rope.create(client, config)
+        for segments in (PYBULLET_MAX_SEGMENTS, PYBULLET_MAX_SEGMENTS + 1):
+            rope = Rope.create(client, RopeConfig(segments=segments))
             nodes = np.column_stack([np.arange(segments + 1) * 0.02, np.zeros(segments + 1)])
             rope.place(nodes)
             placed, speed = rope.nodes_and_speed()
             np.testing.assert_allclose(placed[:, :2], nodes, atol=1e-6)
             # At rest after placing; one segment more and PyBullet reads the base moving.
-            assert (speed == 0.0) == (segments == MAX_SEGMENTS)
+            assert (speed == 0.0) == (segments == PYBULLET_MAX_SEGMENTS)
     finally:
         p.disconnect(client)
-    with pytest.raises(ValueError, match="segments"):
-        RopeConfig(segments=MAX_SEGMENTS + 1)
+    with pytest.raises(ConfigError, match="the pybullet engine keeps at most 31 right; mujoco"):
+        parse_config({"simulation": {"rope": {"segments": PYBULLET_MAX_SEGMENTS + 1}}})
+    with pytest.raises(ValueError, match="at most 31 segments"):
+        Scene(SimConfig(rope=RopeConfig(segments=PYBULLET_MAX_SEGMENTS + 1)))
