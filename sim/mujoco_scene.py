@@ -148,8 +148,12 @@ class MujocoArm:
             here = self.data.xpos[self.tcp]
             rotation = self.data.xmat[self.tcp].reshape(3, 3)
             error_position = target - here
-            # The rotation taking the TCP's frame onto the wanted one, as a vector.
-            error_rotation = 0.5 * sum(np.cross(rotation[:, k], wanted[:, k]) for k in range(3))
+            # The rotation taking the TCP's frame onto the wanted one, as a vector: half the sum
+            # of the axes' cross products, the vee of M - M^T for M = wanted rotation^T.
+            turn = wanted @ rotation.T
+            error_rotation = 0.5 * np.array(
+                [turn[2, 1] - turn[1, 2], turn[0, 2] - turn[2, 0], turn[1, 0] - turn[0, 1]]
+            )
             if np.linalg.norm(error_position) < 1e-7 and np.linalg.norm(error_rotation) < 1e-6:
                 break
             mujoco.mj_comPos(self.model, self.data)  # the joints' axes, which the Jacobian reads
@@ -180,15 +184,14 @@ class MujocoRope:
         return np.vstack([xpos[self.bodies], end])
 
     def nodes_and_speed(self) -> tuple[np.ndarray, float]:
-        """The nodes, and the largest linear speed (m/s) of a segment's frame."""
-        velocity = np.zeros(6)
-        fastest = 0.0
-        for body in self.bodies:
-            mujoco.mj_objectVelocity(
-                self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, body, velocity, 0
-            )
-            fastest = max(fastest, float(np.linalg.norm(velocity[3:])))
-        return self.nodes(), fastest
+        """The nodes, and the largest linear speed (m/s) of a segment's centre of mass (as
+        PyBullet's scene reads its links'): the com-based velocity moved to it, as
+        `mj_objectVelocity` moves it."""
+        data, bodies = self.data, self.bodies
+        spatial = data.cvel[bodies]  # (rotation, translation) at the subtree's centre of mass
+        arm = data.xipos[bodies] - data.subtree_com[self.model.body_rootid[bodies]]
+        linear = spatial[:, 3:] - np.cross(arm, spatial[:, :3])
+        return self.nodes(), float(np.sqrt((linear**2).sum(axis=1).max()))
 
 
 class MujocoScene:
@@ -292,8 +295,9 @@ class MujocoScene:
         rows' forces."""
         data = self.data
         assert data is not None
-        rows = (data.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY) & (data.efc_id == hold)
-        return float(np.linalg.norm(data.efc_force[np.flatnonzero(rows)[:3]]))
+        # The equality constraints' rows come first, `ne` of them, by equality.
+        rows = np.flatnonzero(data.efc_id[: data.ne] == hold)[:3]
+        return float(np.linalg.norm(data.efc_force[rows]))
 
     def _move_grippers(self) -> None:
         assert self.data is not None
