@@ -258,13 +258,13 @@ class CameraObservation(ObservationDefaults):
         from tsmrpm_bench.sim.records import root_frame
 
         pose = self.pose(root_pose)
-        image = camera.render(scene.client, pose)
-        rows, columns = np.nonzero(image.body == scene.rope.body)
+        image = scene.camera_image(pose)
+        rows, columns = np.nonzero(image.shows == camera.ROPE)
         depth = image.depth_m[rows, columns]
         if self.depth_noise:
             depth = depth + rng.normal(0.0, camera.structured_light_sigma_m(depth))
         points = camera.back_project(pose, depth, rows, columns)
-        segments = image.link[rows, columns] + 1  # link -1 is the base: segment 0
+        segments = image.segment[rows, columns]
         origin, rotation = root_frame(root_pose)
         points[:, :2] = (points[:, :2] - origin) @ rotation
         means, labels = _voxel_means(points, segments, self.voxel_m)

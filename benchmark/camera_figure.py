@@ -1,5 +1,5 @@
 """The camera's figure in the report: a camera trial seen and planned, replayed in the
-simulator (it needs PyBullet)."""
+simulator (it needs the run's engine)."""
 
 from __future__ import annotations
 
@@ -37,14 +37,14 @@ def camera_trial(
     model = trial.observation
     with open_scene(trial.simulation) as scene:
         observed = first_observation(trial, nodes, scene)
-        image = sim_camera.render(scene.client, model.pose(trial.state.root_pose))
+        image = scene.camera_image(model.pose(trial.state.root_pose))
     observation = observed.observation
     plans = make_plans(trial.methods, demo, 0, observation)
     fig, axes = plt.subplots(1, 4, figsize=(17, 4.4), constrained_layout=True)
     shown_depth = np.where(image.depth_m < sim_camera.FAR_M * 0.99, image.depth_m, np.nan)
     picture = axes[0].imshow(shown_depth, cmap="viridis")
     fig.colorbar(picture, ax=axes[0], shrink=0.8, label="depth (m)")
-    axes[0].contour(image.body == scene.rope.body, levels=[0.5], colors="red", linewidths=0.6)
+    axes[0].contour(image.shows == sim_camera.ROPE, levels=[0.5], colors="red", linewidths=0.6)
     axes[0].set_title(f"{model.camera} camera: depth, the rope outlined")
     axes[0].set_axis_off()
     cloud = observation.points[1:]

@@ -359,6 +359,10 @@ def _show(args: argparse.Namespace) -> int:
     if args.gui and (reason := gui_unavailable()):
         raise UsageError(reason)
     engine = ENGINES.get(config.simulation.engine)
+    if args.gui and not engine.shows_window:
+        raise UsageError(
+            f"the {engine.name} engine opens no window: run show with --gif or --png instead"
+        )
     if (args.gui or args.gif or args.png) and not engine.renders:
         raise UsageError(
             f"the {engine.name} engine's scene renders no images here: run show without "

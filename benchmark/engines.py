@@ -3,8 +3,9 @@
 An engine has a `name` (the config's ``[simulation] engine``) and makes a scene for a
 `sim.config.SimConfig` (`scene`). A scene is what `sim.execute.Run` drives: it builds the
 world (the table, both arms, the rope placed in a state, the fixtures), steps the physics,
-and holds the rope and the arms, whose grasps, IK and nodes the run reads. PyBullet's scene
-(`sim.scene.Scene`) is the one built-in.
+holds the rope and the arms, whose grasps, IK and nodes the run reads, and renders what a
+camera sees. The built-ins are PyBullet's scene (`sim.scene.Scene`) and MuJoCo's
+(`sim.mujoco_scene.MujocoScene`, with the `mujoco` extra).
 
 A config without ``engine`` runs on `DEFAULT_ENGINE`, which its fingerprint leaves out, so that
 the configs of earlier versions keep their `config_id`.
@@ -12,6 +13,7 @@ the configs of earlier versions keep their `config_id`.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -24,6 +26,7 @@ __all__ = [
     "DEFAULT_ENGINE",
     "ENGINES",
     "Engine",
+    "MuJoCo",
     "PyBullet",
     "Scene",
     "open_scene",
@@ -45,8 +48,12 @@ class Engine(Protocol):
 
     @property
     def renders(self) -> bool:
-        """Whether its scene renders images (a camera's depth, the report's replays, `show`'s
-        frames), through `sim.render` and `sim.camera`."""
+        """Whether its scene renders images headless (a camera's depth, the report's replays,
+        `show`'s frames): its `camera_image` and `snapshot`."""
+
+    @property
+    def shows_window(self) -> bool:
+        """Whether `scene(config, gui=True)` shows the scene in a window (`show --gui`)."""
 
     @property
     def max_segments(self) -> int:
@@ -95,7 +102,6 @@ def import_quietly() -> None:
     banner) sent to stderr, so that stdout holds only what the commands print."""
     import ctypes
     import importlib
-    import os
     import sys
 
     for package in packages():
@@ -121,6 +127,7 @@ class PyBullet:
     name: str = "pybullet"
     package: str = "pybullet"
     renders: bool = True
+    shows_window: bool = True
     max_segments: int = PYBULLET_MAX_SEGMENTS
     # The settings only Bullet's solver and multibody use ([simulation] and [simulation.rope]).
     own_settings: tuple[str, ...] = (
@@ -139,6 +146,10 @@ class PyBullet:
         return scene.Scene(config, gui=gui)
 
 
+# MuJoCo chooses its OpenGL when first imported (by `import_quietly` too): headless, EGL.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
 @dataclass(frozen=True)
 class MuJoCo:
     """MuJoCo's rope of rigid segments on ball joints and the arms' kinematics from the URDF
@@ -146,7 +157,8 @@ class MuJoCo:
 
     name: str = "mujoco"
     package: str = "mujoco"
-    renders: bool = False  # its offscreen renderer is not wired to sim.render and sim.camera
+    renders: bool = True  # offscreen, through Mesa's EGL (sim.mujoco_render)
+    shows_window: bool = False
     max_segments: int = MAX_SEGMENTS
     own_settings: tuple[str, ...] = ()
 

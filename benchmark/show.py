@@ -19,7 +19,7 @@ from tsmrpm_bench.config import BenchConfig
 from tsmrpm_bench.demonstration import load_or_record
 from tsmrpm_bench.engines import open_scene
 from tsmrpm_bench.records import Demonstration
-from tsmrpm_bench.sim.render import VIEWS, root_view_target, snapshot
+from tsmrpm_bench.sim.camera import VIEWS, root_view_target
 from tsmrpm_bench.trial import TrialOutcome, replay
 
 FRAME_EVERY_S = 0.05  # simulated seconds between rendered frames
@@ -117,7 +117,7 @@ def _replay_rendered(
                 time.sleep(step_s)
             if render and ticks[0] % every == 0:
                 gap = scene.free_arm.tcp_position() - scene.root_arm.tcp_position()
-                image = snapshot(scene.client, target, view, *FRAME_SIZE, distance=distance)
+                image = scene.snapshot(target, view, *FRAME_SIZE, distance=distance)
                 frames.append(Frame(image, ticks[0] * step_s, float(np.linalg.norm(gap[:2]))))
 
         result = replay(trial, method, demo, scene, on_tick=on_tick)

@@ -1,6 +1,7 @@
-"""A simulated RGB-D camera: PyBullet's TinyRenderer (DIRECT mode, no display), its depth
-buffer made metric and back-projected to world points, its segmentation mask telling which
-body and link each pixel shows.
+"""A simulated RGB-D camera, whichever engine renders it (`sim.engine.Scene.camera_image`:
+PyBullet's TinyRenderer, MuJoCo's offscreen renderer, both headless): a pose, its metric depth
+back-projected to world points, and which thing, and which of the rope's segments, each pixel
+shows.
 
 The camera is mounted in the frame of the arms' fixture (the root frame: origin at the root
 gripper's hold, x along the root's heading, z up from the table), so that it sees every
@@ -17,7 +18,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
 # Where the named placements look: the ground a 40 cm rope held at the root covers.
 _LOOK_AT = (0.16, 0.08, 0.0)
@@ -25,7 +25,9 @@ PLACEMENTS: dict[str, tuple[tuple[float, float, float], tuple[float, float, floa
     "overhead": ((0.16, 0.08, 1.0), _LOOK_AT),
     "oblique": ((0.16 - math.sqrt(0.5), 0.08, math.sqrt(0.5)), _LOOK_AT),
 }
-NEAR_M, FAR_M = 0.05, 5.0  # the renderer's clipping planes
+NEAR_M, FAR_M = 0.05, 5.0  # the renderers' clipping planes
+# What a pixel shows (`DepthImage.shows`).
+NOTHING, TABLE, ROPE, ARM, FIXTURE = range(5)
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,34 @@ class CameraPose:
         right = np.cross(forward, hint)
         right /= np.linalg.norm(right)
         return forward, right, np.cross(right, forward)
+
+
+VIEWS = ("top", "perspective")
+
+
+def view_pose(
+    target: tuple[float, float, float],
+    view: str = "top",
+    width: int = 320,
+    height: int = 240,
+    distance: float | None = None,
+) -> CameraPose:
+    """A snapshot's camera around `target`: from above (`distance` default 1.2 m, the
+    image's up along world y) or in perspective (1.4 m, 35 degrees above the table, from 30
+    degrees round from behind -y), 45 degrees of vertical field of view."""
+    if view not in VIEWS:
+        raise ValueError(f"Expected `view` in {VIEWS}, got {view!r}.")
+    x, y, z = target
+    if view == "top":
+        eye = (x, y, z + (distance or 1.2))
+        return CameraPose(eye, target, width, height, 45.0, down_up=(0.0, 1.0, 0.0))
+    away, yaw, pitch = distance or 1.4, math.radians(30.0), math.radians(35.0)
+    eye = (
+        x + away * math.cos(pitch) * math.sin(yaw),
+        y - away * math.cos(pitch) * math.cos(yaw),
+        z + away * math.sin(pitch),
+    )
+    return CameraPose(eye, target, width, height, 45.0)
 
 
 def mounted(
@@ -79,54 +109,18 @@ class DepthImage:
     ----------
     rgb : (H, W, 3) uint8
     depth_m : (H, W) array
-        Metric depth along the camera's axis (the renderer's non-linear buffer linearised);
-        FAR_M where nothing is drawn.
-    body : (H, W) int array
-        The PyBullet body each pixel shows (-1: none).
-    link : (H, W) int array
-        Its link index (-1: the base).
+        Metric depth along the camera's axis; FAR_M where nothing is drawn.
+    shows : (H, W) int array
+        What each pixel shows: NOTHING, TABLE, ROPE, ARM or FIXTURE.
+    segment : (H, W) int array
+        The rope's segment a ROPE pixel shows (0 at the root), -1 elsewhere.
     """
 
     pose: CameraPose
     rgb: np.ndarray
     depth_m: np.ndarray
-    body: np.ndarray
-    link: np.ndarray
-
-
-def render(client: int, pose: CameraPose) -> DepthImage:
-    """Render `pose`'s view of the scene in `client` with TinyRenderer."""
-    view = p.computeViewMatrix(
-        cameraEyePosition=list(pose.eye),
-        cameraTargetPosition=list(pose.target),
-        cameraUpVector=list(pose.axes()[2]),
-        physicsClientId=client,
-    )
-    projection = p.computeProjectionMatrixFOV(
-        fov=pose.fov_deg,
-        aspect=pose.width / pose.height,
-        nearVal=NEAR_M,
-        farVal=FAR_M,
-        physicsClientId=client,
-    )
-    _, _, rgba, depth, segmentation = p.getCameraImage(
-        pose.width,
-        pose.height,
-        view,
-        projection,
-        renderer=p.ER_TINY_RENDERER,
-        flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
-        physicsClientId=client,
-    )
-    shape = (pose.height, pose.width)
-    buffer = np.reshape(np.asarray(depth, dtype=float), shape)
-    mask = np.reshape(np.asarray(segmentation, dtype=np.int64), shape)
-    # The mask holds body + ((link + 1) << 24) where a body is drawn, -1 elsewhere.
-    drawn = mask >= 0
-    body = np.where(drawn, mask & ((1 << 24) - 1), -1)
-    link = np.where(drawn, (mask >> 24) - 1, -1)
-    rgb = np.reshape(np.asarray(rgba, dtype=np.uint8), (*shape, 4))[:, :, :3]
-    return DepthImage(pose, rgb, linear_depth(buffer), body, link)
+    shows: np.ndarray
+    segment: np.ndarray
 
 
 def linear_depth(buffer: np.ndarray, near: float = NEAR_M, far: float = FAR_M) -> np.ndarray:
@@ -153,3 +147,15 @@ def structured_light_sigma_m(depth_m):
     Lovell, "Modeling Kinect Sensor Noise for Improved 3D Reconstruction and Tracking",
     3DIMPVT 2012: sigma_z = 0.0012 + 0.0019 (z - 0.4)^2 m, z in metres (1.9 mm at 1 m)."""
     return 0.0012 + 0.0019 * (np.asarray(depth_m) - 0.4) ** 2
+
+
+def root_view_target(
+    root_pose: tuple[float, float, float], rope_length_m: float
+) -> tuple[float, float, float]:
+    """A camera target that frames a rope held at `root_pose` (x, y, heading in rad) and the
+    ground it can reach: 40% of its length ahead of the root and 20% to its left, so a view
+    from above at 2.25 rope lengths shows the rope in every pose of the grid the same way."""
+    x, y, heading = root_pose
+    ahead, left = 0.4 * rope_length_m, 0.2 * rope_length_m
+    c, s = np.cos(heading), np.sin(heading)
+    return (x + c * ahead - s * left, y + s * ahead + c * left, 0.0)

@@ -36,7 +36,6 @@ class Scene(Protocol):
     """What a trial needs of an engine's scene (PyBullet's: `sim.scene.Scene`)."""
 
     config: SimConfig
-    client: Any  # the engine's handle, which its renderer (`sim.render`, `sim.camera`) takes
 
     def build(self, nodes: Any, root_pose: Any, fixtures: Any = ()) -> None:
         """Load the world on the first call; place the arms at home, the rope lying at
@@ -66,6 +65,21 @@ class Scene(Protocol):
     def hold_force(self, hold: Any) -> float:
         """The force (N) the grasp `hold` exerts now (a point grasp severs above the rope's
         `tensile_limit_n`)."""
+
+    def camera_image(self, pose: Any) -> Any:
+        """What a camera at `pose` (`sim.camera.CameraPose`) sees now: a
+        `sim.camera.DepthImage`, headless."""
+
+    def snapshot(
+        self,
+        target: Any,
+        view: str = "top",
+        width: int = 320,
+        height: int = 240,
+        distance: float | None = None,
+    ) -> Any:
+        """An RGB image (height, width, 3) of the scene around `target`, from above or in
+        perspective (`sim.camera.VIEWS`), `distance` metres away (`sim.camera.view_pose`)."""
 
     def close(self) -> None: ...
 

@@ -25,14 +25,18 @@ grippers anew and clears the state, so a trial is the same whether it runs first
 
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 
-import mujoco
+os.environ.setdefault("MUJOCO_GL", "egl")  # MuJoCo picks its OpenGL when first imported
+import mujoco  # noqa: E402 - after its OpenGL is chosen
 import numpy as np
 from tsmrpm_bench.assets import arm_urdf
+from tsmrpm_bench.sim import camera
 from tsmrpm_bench.sim.arm import HOME, IKResult, downward_orientation
 from tsmrpm_bench.sim.config import RopeConfig, SimConfig
+from tsmrpm_bench.sim.mujoco_render import MujocoRenderer
 from tsmrpm_bench.sim.records import Cylinder, root_frame
 
 from tsmrpm.rotations import frames_along
@@ -44,6 +48,10 @@ TCP_BODY = "tcp"
 _WORLD, _ROPE = 1, 2
 _IK_ITERATIONS = 200
 _IK_DAMPING = 1e-4
+# How things are drawn, as in PyBullet's scene (sim.rope, sim.fixtures, assets/table).
+_TABLE_RGBA = (0.55, 0.55, 0.52, 1.0)
+_ROPE_RGBA = (0.85, 0.1, 0.1, 1.0)
+_FIXTURE_RGBA = (0.1, 0.3, 0.9, 1.0)
 
 
 def _quaternion(matrix: np.ndarray) -> np.ndarray:
@@ -68,11 +76,11 @@ def _urdf_limits(path: str) -> _Limits:
         if joint.get("type") == "revolute"
     ]
     limits = [joint.find("limit") for joint in joints]
-    return _Limits(
-        lower=np.array([float(limit.get("lower")) for limit in limits]),
-        upper=np.array([float(limit.get("upper")) for limit in limits]),
-        max_velocity=np.array([float(limit.get("velocity")) for limit in limits]),
-    )
+
+    def each(key: str) -> np.ndarray:
+        return np.array([float(limit.attrib[key]) for limit in limits if limit is not None])
+
+    return _Limits(lower=each("lower"), upper=each("upper"), max_velocity=each("velocity"))
 
 
 def _arm_model() -> mujoco.MjModel:
@@ -202,13 +210,13 @@ class MujocoScene:
         if gui:
             raise RuntimeError("Expected gui=False: the MuJoCo scene runs headless.")
         self.config = config
-        self.client = None  # no renderer of PyBullet's; the scene renders nothing yet
         arm_model, limits = _arm_model(), _urdf_limits(arm_urdf())
         self.root_arm, self.free_arm = MujocoArm(arm_model, limits), MujocoArm(arm_model, limits)
         self._standing: tuple[Cylinder, ...] | None = None
         self.model: mujoco.MjModel | None = None
         self.data: mujoco.MjData | None = None
         self._rope: MujocoRope | None = None
+        self._renderer: MujocoRenderer | None = None  # made on the first frame
 
     def __enter__(self) -> MujocoScene:
         return self
@@ -223,7 +231,13 @@ class MujocoScene:
         return self._rope
 
     def close(self) -> None:
+        self._forget_renderer()
         self.model = self.data = self._rope = None
+
+    def _forget_renderer(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
     def build(
         self,
@@ -234,7 +248,8 @@ class MujocoScene:
         """Set the world up for one trial: the rope on `nodes` (root first, on the table),
         the arms on the fixture placed at `root_pose` (x, y, theta0), and `fixtures`."""
         if self.model is None or fixtures != self._standing:
-            self.model = _compiled(self.config, fixtures)
+            self._forget_renderer()
+            self.model = _spec(self.config, fixtures).compile()
             self.data = mujoco.MjData(self.model)
             self._rope = MujocoRope(self.model, self.data, self.config.rope)
             self._standing = fixtures
@@ -299,6 +314,37 @@ class MujocoScene:
         rows = np.flatnonzero(data.efc_id[: data.ne] == hold)[:3]
         return float(np.linalg.norm(data.efc_force[rows]))
 
+    def camera_image(self, pose: camera.CameraPose) -> camera.DepthImage:
+        """What a camera at `pose` sees now (MuJoCo's offscreen renderer)."""
+        renderer = self._rendering()
+        assert self.data is not None
+        return renderer.image(self.data.qpos, pose)
+
+    def snapshot(
+        self,
+        target: tuple[float, float, float],
+        view: str = "top",
+        width: int = 320,
+        height: int = 240,
+        distance: float | None = None,
+    ) -> np.ndarray:
+        """An RGB image of the scene around `target` (`sim.camera.view_pose`)."""
+        pose = camera.view_pose(target, view, width, height, distance)
+        renderer = self._rendering()
+        assert self.data is not None
+        return renderer.image(self.data.qpos, pose, labels=False).rgb
+
+    def _rendering(self) -> MujocoRenderer:
+        if self.data is None:
+            raise RuntimeError("Expected the scene built: `build` places the rope.")
+        if self._renderer is None:
+            arms = dict(zip(ARM_NAMES, (self.root_arm, self.free_arm), strict=True))
+            spec = _spec(self.config, self._standing or ())
+            self._renderer = MujocoRenderer(
+                spec, arms, self.config.rope.segments, len(self._standing or ())
+            )
+        return self._renderer
+
     def _move_grippers(self) -> None:
         assert self.data is not None
         for index, arm in enumerate((self.root_arm, self.free_arm)):
@@ -327,7 +373,7 @@ def _rope_pose(nodes: np.ndarray, rope: RopeConfig) -> np.ndarray:
     return np.concatenate(qpos)
 
 
-def _compiled(config: SimConfig, fixtures: tuple[Cylinder, ...]) -> mujoco.MjModel:
+def _spec(config: SimConfig, fixtures: tuple[Cylinder, ...]) -> mujoco.MjSpec:
     """The world: the table's plane, the rope, a gripper body per arm with the equalities of
     its grasps (inactive), and the fixtures."""
     rope = config.rope
@@ -343,6 +389,7 @@ def _compiled(config: SimConfig, fixtures: tuple[Cylinder, ...]) -> mujoco.MjMod
         friction=friction,
         contype=_WORLD,
         conaffinity=_ROPE,
+        rgba=_TABLE_RGBA,
     )
     for fixture in fixtures:
         world.add_geom(
@@ -352,6 +399,7 @@ def _compiled(config: SimConfig, fixtures: tuple[Cylinder, ...]) -> mujoco.MjMod
             friction=friction,
             contype=_WORLD,
             conaffinity=_ROPE,
+            rgba=_FIXTURE_RGBA,
         )
     shape = (
         mujoco.mjtGeom.mjGEOM_CAPSULE if rope.shape == "capsule" else mujoco.mjtGeom.mjGEOM_CYLINDER
@@ -380,6 +428,7 @@ def _compiled(config: SimConfig, fixtures: tuple[Cylinder, ...]) -> mujoco.MjMod
             friction=friction,
             contype=_ROPE,
             conaffinity=_WORLD | (_ROPE if rope.self_collision else 0),
+            rgba=_ROPE_RGBA,
         )
         parent = body
     for arm in ARM_NAMES:
@@ -395,4 +444,4 @@ def _compiled(config: SimConfig, fixtures: tuple[Cylinder, ...]) -> mujoco.MjMod
                     objtype=mujoco.mjtObj.mjOBJ_BODY,
                 )
                 equality.active = False
-    return spec.compile()
+    return spec

@@ -1,14 +1,19 @@
-"""Headless snapshots of a scene with PyBullet's TinyRenderer, saved as PNG."""
+"""PyBullet's TinyRenderer (DIRECT mode, no display): the depth camera's frames and headless
+snapshots of a scene."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import matplotlib.image
 import numpy as np
 import pybullet as p
-
-VIEWS = ("top", "perspective")
+from tsmrpm_bench.sim.camera import (
+    FAR_M,
+    NEAR_M,
+    NOTHING,
+    VIEWS,
+    CameraPose,
+    DepthImage,
+    linear_depth,
+)
 
 
 def snapshot(
@@ -55,21 +60,40 @@ def snapshot(
     return np.reshape(np.asarray(rgba, dtype=np.uint8), (height, width, 4))[:, :, :3]
 
 
-def root_view_target(
-    root_pose: tuple[float, float, float], rope_length_m: float
-) -> tuple[float, float, float]:
-    """A camera target that frames a rope held at `root_pose` (x, y, heading in rad) and the
-    ground it can reach: 40% of its length ahead of the root and 20% to its left, so a view
-    from above at 2.25 rope lengths shows the rope in every pose of the grid the same way."""
-    x, y, heading = root_pose
-    ahead, left = 0.4 * rope_length_m, 0.2 * rope_length_m
-    c, s = np.cos(heading), np.sin(heading)
-    return (x + c * ahead - s * left, y + s * ahead + c * left, 0.0)
-
-
-def save_snapshot(path: str | Path, image: np.ndarray) -> Path:
-    """Write an RGB image as PNG; returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    matplotlib.image.imsave(path, image)
-    return path
+def camera_image(client: int, pose: CameraPose, shows: dict[int, int], rope: int) -> DepthImage:
+    """Render `pose`'s view of the scene in `client`: what each pixel shows by its body
+    (`shows`: body -> `sim.camera` code) and the segment of `rope`'s body (its link + 1)."""
+    view = p.computeViewMatrix(
+        cameraEyePosition=list(pose.eye),
+        cameraTargetPosition=list(pose.target),
+        cameraUpVector=list(pose.axes()[2]),
+        physicsClientId=client,
+    )
+    projection = p.computeProjectionMatrixFOV(
+        fov=pose.fov_deg,
+        aspect=pose.width / pose.height,
+        nearVal=NEAR_M,
+        farVal=FAR_M,
+        physicsClientId=client,
+    )
+    _, _, rgba, depth, segmentation = p.getCameraImage(
+        pose.width,
+        pose.height,
+        view,
+        projection,
+        renderer=p.ER_TINY_RENDERER,
+        flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
+        physicsClientId=client,
+    )
+    shape = (pose.height, pose.width)
+    buffer = np.reshape(np.asarray(depth, dtype=float), shape)
+    mask = np.reshape(np.asarray(segmentation, dtype=np.int64), shape)
+    # The mask holds body + ((link + 1) << 24) where a body is drawn, -1 elsewhere.
+    drawn = mask >= 0
+    body = np.where(drawn, mask & ((1 << 24) - 1), -1)
+    codes = np.full(max(body.max(), *shows) + 2, NOTHING)  # codes[-1]: nothing drawn
+    for shown, code in shows.items():
+        codes[shown] = code
+    segment = np.where(body == rope, mask >> 24, -1)  # link -1, the base, is segment 0
+    rgb = np.reshape(np.asarray(rgba, dtype=np.uint8), (*shape, 4))[:, :, :3]
+    return DepthImage(pose, rgb, linear_depth(buffer), codes[body], segment)

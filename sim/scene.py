@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 from tsmrpm_bench.assets import table_urdf
+from tsmrpm_bench.sim import camera, render
 from tsmrpm_bench.sim.arm import Arm
 from tsmrpm_bench.sim.config import PYBULLET_MAX_SEGMENTS, SimConfig
 from tsmrpm_bench.sim.fixtures import add_fixture
@@ -26,6 +27,7 @@ from tsmrpm_bench.sim.rope import Rope
 class _World:
     """What a load puts in the client and every trial uses."""
 
+    table: int
     root_arm: Arm
     free_arm: Arm
     rope: Rope
@@ -120,10 +122,29 @@ class Scene:
         )
         p.setGravity(0, 0, -9.81, physicsClientId=client)
         # The table collides as a plane and is drawn by its own visual box (assets/table).
-        p.loadURDF(table_urdf(), useFixedBase=True, physicsClientId=client)
+        table = p.loadURDF(table_urdf(), useFixedBase=True, physicsClientId=client)
         root_arm, free_arm = Arm(client, (0.0, 0.0, 0.0)), Arm(client, (0.0, 0.0, 0.0))
         self.fixtures, self._standing = [], ()
-        return _World(root_arm, free_arm, Rope.create(client, config.rope))
+        return _World(table, root_arm, free_arm, Rope.create(client, config.rope))
+
+    def camera_image(self, pose: camera.CameraPose) -> camera.DepthImage:
+        """What a camera at `pose` sees now (TinyRenderer)."""
+        world = self._loaded()
+        shows = {world.table: camera.TABLE, world.rope.body: camera.ROPE}
+        shows |= {world.root_arm.body: camera.ARM, world.free_arm.body: camera.ARM}
+        shows |= {body: camera.FIXTURE for body in self.fixtures}
+        return render.camera_image(self.client, pose, shows, world.rope.body)
+
+    def snapshot(
+        self,
+        target: tuple[float, float, float],
+        view: str = "top",
+        width: int = 320,
+        height: int = 240,
+        distance: float | None = None,
+    ):
+        """An RGB image of the scene around `target` (`sim.camera.view_pose` says which views)."""
+        return render.snapshot(self.client, target, view, width, height, distance)
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.client)

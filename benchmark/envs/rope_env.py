@@ -275,13 +275,13 @@ class RopeEnv(gymnasium.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        from tsmrpm_bench.sim.render import root_view_target, snapshot
+        from tsmrpm_bench.sim.camera import root_view_target
 
         if self._run is None:
             raise RuntimeError("Expected `reset` before `render`.")
         rope = self.trial.simulation.rope
         target = root_view_target(self.trial.state.root_pose, rope.length_m)
-        return snapshot(self.scene.client, target, distance=2.25 * rope.length_m)
+        return self.scene.snapshot(target, distance=2.25 * rope.length_m)
 
     def close(self) -> None:
         self.scene.close()

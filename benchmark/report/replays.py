@@ -17,8 +17,8 @@ from tsmrpm_bench.demonstration import Demonstration
 from tsmrpm_bench.engines import open_scene
 from tsmrpm_bench.methods import method_label
 from tsmrpm_bench.report.plots import and_names, save, style_axes
+from tsmrpm_bench.sim.camera import root_view_target
 from tsmrpm_bench.sim.records import Cylinder
-from tsmrpm_bench.sim.render import root_view_target, snapshot
 from tsmrpm_bench.tasks import crossings_from_above
 from tsmrpm_bench.trial import replay
 
@@ -44,9 +44,7 @@ def trial_figures(
     with open_scene(config.simulation) as scene:
         for method in methods:
             replays[method] = replay(trial, method, demo, scene)
-            images[method] = snapshot(
-                scene.client, target, view="top", width=480, height=480, distance=0.9
-            )
+            images[method] = scene.snapshot(target, view="top", width=480, height=480, distance=0.9)
     task = config.task_object
     rope = config.simulation.rope
     training = task.training_state.nodes(rope.length_m, rope.segments)

@@ -1,11 +1,14 @@
 """Both engines behind the one trial path: a config names its engine, and every part (the
 sweep, the report, compare, the environments) runs on either, naming none."""
 
+import dataclasses
+
 import gymnasium
 import pytest
 from gymnasium.utils.env_checker import check_env
 from tsmrpm_bench.cli import main
 from tsmrpm_bench.config import ConfigError, parse_config
+from tsmrpm_bench.engines import ENGINES, PyBullet, register_engine
 
 from tests.benchmark.test_sweep import read_csv, without_timing
 
@@ -46,12 +49,27 @@ def test_a_mujoco_run_gives_the_same_rows_on_one_worker(mujoco_run, tmp_path):
     assert [without_timing(row) for row in first] == [without_timing(row) for row in second]
 
 
-def test_a_mujoco_run_is_reported_and_says_it_replays_no_trial(mujoco_run):
+def test_a_mujoco_run_is_reported_with_its_trials_replayed_in_mujoco(mujoco_run):
     _, out = mujoco_run
     assert main(["report", str(out)]) == 0
     report = (out / "report.md").read_text()
-    assert "the mujoco engine's scene renders no images here" in report
     assert "simulation.engine = mujoco (paper.toml: none)" in report
+    assert "renders no images" not in report
+    final = out / "figures" / "final_shapes.png"
+    assert final.exists() and final.stat().st_size > 10_000  # the renders, not an empty plot
+
+
+def test_the_camera_observes_on_mujoco(tmp_path):
+    config = tmp_path / "camera.toml"
+    config.write_text(
+        '[run]\nmethods = ["tsm-rpm"]\ntrials = [11]\n[simulation]\nengine = "mujoco"\n'
+        '[observation]\nmodel = "camera"\n[observation.camera]\nplacement = "overhead"\n'
+    )
+    out = tmp_path / "out"
+    assert main(["run", "--config", str(config), "--out", str(out)]) == 0
+    _, rows = read_csv(out / "trials.csv")
+    assert [row["status"] for row in rows] == ["ok"]
+    assert int(rows[0]["cloud_points"]) > 20 and float(rows[0]["trace_distance_m"]) < 0.01
 
 
 def test_a_setting_of_one_engine_is_refused_in_a_config_of_the_other():
@@ -62,8 +80,15 @@ def test_a_setting_of_one_engine_is_refused_in_a_config_of_the_other():
         parse_config({"simulation": {"engine": "mujoco", "rope": {"rolling_friction": 0.01}}})
     shared = parse_config({"simulation": {"engine": "mujoco", "rope": {"joint_damping": 2e-4}}})
     assert shared.simulation.rope.joint_damping == 2e-4  # a setting both engines use
+
+
+def test_a_camera_on_an_engine_that_renders_nothing_is_refused():
+    if "blind-pybullet" not in ENGINES.names():
+        register_engine(dataclasses.replace(PyBullet(), name="blind-pybullet", renders=False))
     with pytest.raises(ConfigError, match="the camera observation renders the scene"):
-        parse_config({"simulation": {"engine": "mujoco"}, "observation": {"model": "camera"}})
+        parse_config(
+            {"simulation": {"engine": "blind-pybullet"}, "observation": {"model": "camera"}}
+        )
 
 
 def test_the_environment_runs_on_mujoco():
@@ -72,8 +97,10 @@ def test_the_environment_runs_on_mujoco():
     config = parse_config(
         {"run": {"methods": ["tsm-rpm"], "trials": [11, 517]}, "simulation": {"engine": "mujoco"}}
     )
-    env = gymnasium.make("tsmrpm/Straighten-v1", config=config)
+    env = gymnasium.make("tsmrpm/Straighten-v1", config=config, render_mode="rgb_array")
     try:
-        check_env(env.unwrapped, skip_render_check=True)
+        check_env(env.unwrapped)
+        env.reset(seed=0)
+        assert env.render().shape[2] == 3
     finally:
         env.close()

@@ -3,16 +3,15 @@ the scenes it opens, so that a test sees a trial's scene come from the config's 
 
 from dataclasses import dataclass
 
-from tsmrpm_bench.engines import register_engine
+from tsmrpm_bench.engines import PyBullet, register_engine
 from tsmrpm_bench.sim.scene import Scene
 
 OPENED: list[str] = []
 
 
 @dataclass(frozen=True)
-class CountedPyBullet:
+class CountedPyBullet(PyBullet):
     name: str = "counted-pybullet"
-    package: str = "pybullet"
 
     def scene(self, config, gui=False):
         OPENED.append(config.engine)
