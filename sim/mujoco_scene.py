@@ -185,7 +185,10 @@ class MujocoRope:
         self._end = np.array([config.segment_length_m, 0.0, 0.0])
 
     def nodes(self) -> np.ndarray:
-        """The rope's nodes (N + 1, 3), root first."""
+        """The rope's nodes (N + 1, 3), root first; NaN once the physics blew up (MuJoCo then
+        resets the state to the model's, which must not pass for a rope at rest)."""
+        if self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+            return np.full((len(self.bodies) + 1, 3), np.nan)
         xpos, xmat = self.data.xpos, self.data.xmat
         last = self.bodies[-1]
         end = xpos[last] + xmat[last].reshape(3, 3) @ self._end
