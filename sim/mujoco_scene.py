@@ -25,6 +25,7 @@ grippers anew and clears the state, so a trial is the same whether it runs first
 
 from __future__ import annotations
 
+import logging
 import os
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
@@ -48,6 +49,16 @@ TCP_BODY = "tcp"
 _WORLD, _ROPE = 1, 2
 _IK_ITERATIONS = 200
 _IK_DAMPING = 1e-4
+# MuJoCo's warnings go to this log (silent unless asked for), not to a MUJOCO_LOG.TXT in the
+# working folder: a state that blew up is read from `data.warning` and becomes a sim_error row.
+mujoco.set_mju_user_warning(logging.getLogger(__name__).info)
+# The warnings of a state that blew up, after which MuJoCo resets it (mj_checkPos, mj_checkVel,
+# mj_checkAcc).
+_BLOWN_UP = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
 # How things are drawn, as in PyBullet's scene (sim.rope, sim.fixtures, assets/table).
 _TABLE_RGBA = (0.55, 0.55, 0.52, 1.0)
 _ROPE_RGBA = (0.85, 0.1, 0.1, 1.0)
@@ -187,7 +198,7 @@ class MujocoRope:
     def nodes(self) -> np.ndarray:
         """The rope's nodes (N + 1, 3), root first; NaN once the physics blew up (MuJoCo then
         resets the state to the model's, which must not pass for a rope at rest)."""
-        if self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+        if any(self.data.warning[warning].number for warning in _BLOWN_UP):
             return np.full((len(self.bodies) + 1, 3), np.nan)
         xpos, xmat = self.data.xpos, self.data.xmat
         last = self.bodies[-1]

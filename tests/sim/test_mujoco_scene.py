@@ -144,17 +144,94 @@ def test_the_same_trial_is_identical_after_other_trials_and_in_a_fresh_scene(sce
         np.testing.assert_array_equal(other.gripper_distances, first.gripper_distances)
 
 
-def test_a_rope_of_60_segments_lies_at_rest_and_follows_a_pull():
+@pytest.mark.parametrize(
+    "segments, length_m, radius_m, end",
+    [(60, 0.01, 0.004, [0.3, 0.3]), (100, 0.01, 0.004, [0.35, 0.35])],
+    ids=["the loop's 60 cm rope", "a 1 m rope of 100 segments"],
+)
+def test_a_long_rope_lies_at_rest_and_follows_a_pull(segments, length_m, radius_m, end):
     # PyBullet keeps at most 31 segments right (sim.config.PYBULLET_MAX_SEGMENTS); MuJoCo's
-    # rope is not bound by that buffer.
+    # rope is not bound by that buffer. The rope lies in an L within the free arm's reach.
     from tsmrpm_bench.sim.config import RopeConfig
 
-    rope = RopeConfig(segments=60, segment_length_m=0.01, radius_m=0.004)  # 60 cm
+    rope = RopeConfig(segments=segments, segment_length_m=length_m, radius_m=radius_m)
     config = SimConfig(engine="mujoco", rope=rope)
-    nodes = np.column_stack([np.arange(61) * rope.segment_length_m, np.zeros(61)])
+    nodes = RopeState(0.0, 0.0, 0.0, segments * length_m / 2, 90.0).nodes(rope.length_m, segments)
     with MujocoScene(config) as scene:
-        result = execute(scene, nodes, (0.0, 0.0, 0.0), 60, np.array([nodes[-1], [0.3, 0.3]]))
+        start = Run.start(scene, nodes, (0.0, 0.0, 0.0)).nodes()
+        result = execute(scene, nodes, (0.0, 0.0, 0.0), segments, np.array([nodes[-1], end]))
+    np.testing.assert_allclose(start[:, :2], nodes, atol=1e-3)  # at rest where it was laid
     assert result.status == "ok" and not result.severed
     lengths = np.linalg.norm(np.diff(result.final_nodes, axis=0), axis=1)
     np.testing.assert_allclose(lengths, rope.segment_length_m, atol=1e-9)
-    assert np.linalg.norm(result.final_nodes[-1, :2] - [0.3, 0.3]) < 3e-3
+    assert np.linalg.norm(result.final_nodes[-1, :2] - end) < 3e-3
+
+
+def test_a_rope_whose_physics_blew_up_reads_nan():
+    # MuJoCo resets a state whose velocities blew up to the model's own; the rope then
+    # reads NaN, which the run reports as a sim_error, rather than a rope at the origin.
+    import mujoco
+
+    with MujocoScene(MUJOCO) as scene:
+        scene.build(TRAINING.nodes(), (0.0, 0.0, 0.0))
+        scene.data.qvel[:] = 1e30
+        scene.step()
+        assert scene.data.warning[mujoco.mjtWarning.mjWARN_BADQVEL].number > 0
+        assert np.isnan(scene.rope.nodes()).all()
+        scene.build(TRAINING.nodes(), (0.0, 0.0, 0.0))  # the next trial starts clean
+        assert np.isfinite(scene.rope.nodes()).all()
+
+
+def _crossing_rope(radius_m: float) -> np.ndarray:
+    """The paper's rope lying in a loop whose last part crosses over its first: 7 segments
+    along +x, 9 turning left by 30 degrees each (the last two rising by a radius each), 4
+    along -y at three radii above the table, across the first part."""
+    nodes = [np.array([0.0, 0.0, radius_m])]
+    for segment in range(20):
+        heading = np.radians(30.0 * min(max(segment - 6, 0), 9))
+        pitch = np.arcsin(radius_m / 0.02) if segment in (13, 14) else 0.0
+        step = [np.cos(pitch) * np.cos(heading), np.cos(pitch) * np.sin(heading), np.sin(pitch)]
+        nodes.append(nodes[-1] + 0.02 * np.array(step))
+    return np.array(nodes)
+
+
+def _strand_gap(nodes: np.ndarray, first: range, second: range) -> float:
+    """The least distance between the axes of two parts of the rope (segments `first` and
+    `second`), each segment sampled at 11 points."""
+    t = np.linspace(0.0, 1.0, 11)[:, None]
+
+    def points(segments):
+        return np.concatenate([nodes[k] + t * (nodes[k + 1] - nodes[k]) for k in segments])
+
+    return float(np.linalg.norm(points(first)[:, None] - points(second)[None], axis=2).min())
+
+
+def test_a_strand_lifted_from_under_another_at_the_paper_s_speed_does_not_pass_through_it():
+    # The under strand grasped below the crossing and lifted 10 cm at 0.3 m/s: the strand on
+    # it is pushed up and aside, never through (PyBullet's 4 mm capsules tunnel at this speed).
+    from tsmrpm_bench.sim.config import RopeConfig
+    from tsmrpm_bench.tasks import crossings_from_above
+
+    config = SimConfig(engine="mujoco", rope=RopeConfig(self_collision=True))
+    radius = config.rope.radius_m
+    with MujocoScene(config) as scene:
+        run = Run.start(scene, _crossing_rope(radius), (0.0, 0.0, 0.0))
+        ((under, over, over_on_top),) = crossings_from_above(run.nodes())
+        assert over_on_top
+        near, far = round(under), round(over)
+        first, second = range(near - 3, near + 3), range(far - 3, min(far + 3, 20))
+        start = run.nodes()[near]
+        lift = Motion("free", np.array([start, start + [0.0, 0.0, 0.10]]), np.zeros(2))
+        gaps, flipped = [], []
+
+        def watch():
+            nodes = run.nodes()
+            gaps.append(_strand_gap(nodes, first, second))
+            flipped.extend(c for c in crossings_from_above(nodes) if not c[2])
+
+        run.on_tick = watch
+        assert run.perform(Step(grasps=(Grasp("free", near, 0.0),), motions=(lift,))) is None
+        lifted = run.nodes()[near, 2]
+    assert lifted > 0.09  # the grasped node went up with the gripper
+    assert not flipped  # the under strand never came out on top of the other
+    assert min(gaps) > 2 * radius - 1e-3  # the strands' surfaces met, at most 1 mm deep
