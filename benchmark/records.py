@@ -684,6 +684,7 @@ STATUS_COLUMNS = (
     ),
     Column("error", "str", "the error's message where status is not ok"),
     Column("wall_s", "float", "wall time of the trial (s)"),
+    Column("engine", "str", "the physics engine that simulated the trial (`[simulation] engine`)"),
     Column(
         "config_id",
         "str",

@@ -350,7 +350,7 @@ def _foreign(row: dict, config: BenchConfig, fingerprint: str) -> str:
 
 RENAMED = {"distortion": "distortion_m2", "state_id": "trial_id"}
 BOOLEAN_COLUMNS = ("overstretched", "severed")
-TEXT_COLUMNS = ("task", "method", "status", "error", "setting", "config_id")
+TEXT_COLUMNS = ("task", "method", "status", "error", "setting", "engine", "config_id")
 _OLD_BOOLEANS = {"0": "False", "1": "True"}
 
 

@@ -129,8 +129,9 @@ def trial_columns(task: Task, model: type[ObservationModel] | None = None) -> li
 
 def identity(trial: Trial) -> dict:
     """The cells that identify a trial's rows: its id, task, state, observation settings,
-    swept settings and the config's fingerprint."""
+    swept settings, the engine and the config's fingerprint."""
     cells = {"trial_id": trial.trial_id, "task": trial.task, "config_id": trial.config_id}
+    cells["engine"] = trial.simulation.engine
     for column in task_of(trial).state_columns:
         cells[column.name] = getattr(trial.state, column.name)
     for column in trial.observation.columns:
