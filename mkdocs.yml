@@ -56,6 +56,7 @@ nav:
       - Winding at scale: studies/winding.md
       - Through a depth camera: studies/camera.md
       - Knots and a loop in 3D: studies/knots.md
+      - Two engines: studies/engines.md
   - Costs: costs.md
   - Running on Dask: dask.md
   - Gymnasium environments: gym.md

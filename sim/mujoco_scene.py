@@ -125,12 +125,18 @@ class MujocoArm:
         self.joints = np.array(joints, dtype=float)
         self.data.qpos[:] = self.joints
         mujoco.mj_kinematics(self.model, self.data)
+        self._pose: tuple[np.ndarray, np.ndarray] | None = None  # read once per joints
 
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and rotation (3, 3) of the TCP."""
-        local = self.data.xpos[self.tcp]
-        rotation = self.data.xmat[self.tcp].reshape(3, 3)
-        return self.base_position + self.base_rotation @ local, self.base_rotation @ rotation
+        if self._pose is None:
+            local = self.data.xpos[self.tcp]
+            rotation = self.data.xmat[self.tcp].reshape(3, 3)
+            self._pose = (
+                self.base_position + self.base_rotation @ local,
+                self.base_rotation @ rotation,
+            )
+        return self._pose
 
     def tcp_position(self) -> np.ndarray:
         return self.tcp_pose()[0]
@@ -192,7 +198,8 @@ class MujocoRope:
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, config: RopeConfig):
         self.model, self.data, self.config = model, data, config
-        self.bodies = [model.body(f"segment_{k}").id for k in range(config.segments)]
+        self.bodies = np.array([model.body(f"segment_{k}").id for k in range(config.segments)])
+        self._roots = model.body_rootid[self.bodies]
         self._end = np.array([config.segment_length_m, 0.0, 0.0])
 
     def nodes(self) -> np.ndarray:
@@ -200,10 +207,11 @@ class MujocoRope:
         resets the state to the model's, which must not pass for a rope at rest)."""
         if any(self.data.warning[warning].number for warning in _BLOWN_UP):
             return np.full((len(self.bodies) + 1, 3), np.nan)
-        xpos, xmat = self.data.xpos, self.data.xmat
-        last = self.bodies[-1]
-        end = xpos[last] + xmat[last].reshape(3, 3) @ self._end
-        return np.vstack([xpos[self.bodies], end])
+        xpos, xmat, last = self.data.xpos, self.data.xmat, self.bodies[-1]
+        nodes = np.empty((len(self.bodies) + 1, 3))
+        nodes[:-1] = xpos[self.bodies]
+        nodes[-1] = xpos[last] + xmat[last].reshape(3, 3) @ self._end
+        return nodes
 
     def nodes_and_speed(self) -> tuple[np.ndarray, float]:
         """The nodes, and the largest linear speed (m/s) of a segment's centre of mass (as
@@ -211,9 +219,14 @@ class MujocoRope:
         `mj_objectVelocity` moves it."""
         data, bodies = self.data, self.bodies
         spatial = data.cvel[bodies]  # (rotation, translation) at the subtree's centre of mass
-        arm = data.xipos[bodies] - data.subtree_com[self.model.body_rootid[bodies]]
-        linear = spatial[:, 3:] - np.cross(arm, spatial[:, :3])
-        return self.nodes(), float(np.sqrt((linear**2).sum(axis=1).max()))
+        x, y, z = (data.xipos[bodies] - data.subtree_com[self._roots]).T
+        a, b, c = spatial[:, :3].T
+        # The translation less arm x rotation, the cross product written out (np.cross's own
+        # set-up costs more than the product at 20 rows).
+        vx = spatial[:, 3] - (y * c - z * b)
+        vy = spatial[:, 4] - (z * a - x * c)
+        vz = spatial[:, 5] - (x * b - y * a)
+        return self.nodes(), float(np.sqrt((vx * vx + vy * vy + vz * vz).max()))
 
 
 class MujocoScene:
