@@ -26,6 +26,7 @@ grippers anew and clears the state, so a trial is the same whether it runs first
 from __future__ import annotations
 
 import logging
+import math
 import os
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
@@ -48,7 +49,7 @@ TCP_BODY = "tcp"
 # only where its config asks for self-collision.
 _WORLD, _ROPE = 1, 2
 _IK_ITERATIONS = 200
-_IK_DAMPING = 1e-4
+_IK_DAMPING_MATRIX = 1e-4 * np.eye(6)  # damped least squares' lambda, times I
 # MuJoCo's warnings go to this log (silent unless asked for), not to a MUJOCO_LOG.TXT in the
 # working folder: a state that blew up is read from `data.warning` and becomes a sim_error row.
 mujoco.set_mju_user_warning(logging.getLogger(__name__).info)
@@ -166,28 +167,23 @@ class MujocoArm:
         arm is left at those joints."""
         target = self.base_rotation.T @ (np.asarray(position, dtype=float) - self.base_position)
         wanted = self.base_rotation.T @ downward_orientation(yaw)
-        jacobian_position, jacobian_rotation = np.zeros((3, 6)), np.zeros((3, 6))
+        jacobian, error = np.zeros((6, 6)), np.zeros(6)  # (position; rotation) rows
         joints = self.joints.copy()
         for _ in range(_IK_ITERATIONS * max(1, refinements) // 4):
             self.set_joints(joints)
-            here = self.data.xpos[self.tcp]
             rotation = self.data.xmat[self.tcp].reshape(3, 3)
-            error_position = target - here
+            error[:3] = target - self.data.xpos[self.tcp]
             # The rotation taking the TCP's frame onto the wanted one, as a vector: half the sum
             # of the axes' cross products, the vee of M - M^T for M = wanted rotation^T.
             turn = wanted @ rotation.T
-            error_rotation = 0.5 * np.array(
-                [turn[2, 1] - turn[1, 2], turn[0, 2] - turn[2, 0], turn[1, 0] - turn[0, 1]]
-            )
-            if np.linalg.norm(error_position) < 1e-7 and np.linalg.norm(error_rotation) < 1e-6:
+            error[3] = 0.5 * (turn[2, 1] - turn[1, 2])
+            error[4] = 0.5 * (turn[0, 2] - turn[2, 0])
+            error[5] = 0.5 * (turn[1, 0] - turn[0, 1])
+            if math.sqrt(error[:3] @ error[:3]) < 1e-7 and math.sqrt(error[3:] @ error[3:]) < 1e-6:
                 break
             mujoco.mj_comPos(self.model, self.data)  # the joints' axes, which the Jacobian reads
-            mujoco.mj_jacBody(self.model, self.data, jacobian_position, jacobian_rotation, self.tcp)
-            jacobian = np.vstack([jacobian_position, jacobian_rotation])
-            error = np.concatenate([error_position, error_rotation])
-            step = jacobian.T @ np.linalg.solve(
-                jacobian @ jacobian.T + _IK_DAMPING * np.eye(6), error
-            )
+            mujoco.mj_jacBody(self.model, self.data, jacobian[:3], jacobian[3:], self.tcp)
+            step = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + _IK_DAMPING_MATRIX, error)
             joints = np.clip(joints + step, self.lower, self.upper)
         self.set_joints(joints)
         return joints, float(np.linalg.norm(self.tcp_position() - position))

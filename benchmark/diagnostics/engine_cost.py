@@ -1,7 +1,8 @@
 """What each engine costs: a physics step with the rope at rest, a step with the free arm
 tracking by IK (one tick of `sim.execute.Run.reach` on the paper's rope), and one of the
-paper's trials with each of its two methods, in one process, one thread, medians of `rounds`.
-The ratios are against PyBullet, measured in the same process.
+paper's trials with each of its two methods, in one process, one thread, medians of
+`rounds` in which the engines take turns. The ratios are against PyBullet, measured in the
+same process.
 
     python -m tsmrpm_bench.diagnostics.engine_cost [--rounds 5] [--trials 11,517,2121]
 """
@@ -26,32 +27,41 @@ TRACKED_STEPS = 120
 
 
 def measure(rounds: int = 5, trials: tuple[int, ...] = (11, 517, 2121)) -> list[dict]:
-    """Per engine: the median seconds of an idle step, a tracked step and a trial."""
+    """Per engine: the median seconds of an idle step, a tracked step and a trial; the engines
+    take turns within each round, so that a change in the machine's load falls on both."""
+    from contextlib import ExitStack
+
     from threadpoolctl import threadpool_limits
 
-    rows = []
-    with threadpool_limits(1):
-        for name in ENGINES.names():
-            config = parse_config({"simulation": {"engine": name}})
-            idle, tracked, trial = [], [], []
-            with open_scene(config.simulation) as scene:
-                demo = record(config.task_object, config.demo_frames, scene)
-                for _ in range(rounds):
-                    idle.append(_idle_step(scene))
-                    tracked.append(_tracked_step(scene))
-                    started = time.perf_counter()
-                    for trial_id in trials:
-                        run_trial(config.trial(trial_id), demo, scene)
-                    trial.append((time.perf_counter() - started) / len(trials))
-            rows.append(
-                {
-                    "engine": name,
-                    "idle_step_ms": 1e3 * statistics.median(idle),
-                    "tracked_step_ms": 1e3 * statistics.median(tracked),
-                    "trial_s": statistics.median(trial),
-                }
-            )
-    return rows
+    names = ENGINES.names()
+    times: dict[str, dict[str, list[float]]] = {
+        name: {"idle": [], "tracked": [], "trial": []} for name in names
+    }
+    with threadpool_limits(1), ExitStack() as stack:
+        configs = {name: parse_config({"simulation": {"engine": name}}) for name in names}
+        scenes = {name: stack.enter_context(open_scene(configs[name].simulation)) for name in names}
+        demos = {
+            name: record(configs[name].task_object, configs[name].demo_frames, scenes[name])
+            for name in names
+        }
+        for _ in range(rounds):
+            for name in names:
+                scene, measured = scenes[name], times[name]
+                measured["idle"].append(_idle_step(scene))
+                measured["tracked"].append(_tracked_step(scene))
+                started = time.perf_counter()
+                for trial_id in trials:
+                    run_trial(configs[name].trial(trial_id), demos[name], scene)
+                measured["trial"].append((time.perf_counter() - started) / len(trials))
+    return [
+        {
+            "engine": name,
+            "idle_step_ms": 1e3 * statistics.median(times[name]["idle"]),
+            "tracked_step_ms": 1e3 * statistics.median(times[name]["tracked"]),
+            "trial_s": statistics.median(times[name]["trial"]),
+        }
+        for name in names
+    ]
 
 
 def _idle_step(scene) -> float:
