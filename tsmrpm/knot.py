@@ -30,7 +30,8 @@ CLOSURE_RADIUS = 10.0
 CLOSURE_ARC_SEGMENTS = 8
 # In radii: a projection with a vertex this close to another segment's image, two crossings
 # this close along a segment, or strands this close in height at a crossing, is degenerate;
-# consecutive points this close are merged.
+# consecutive points this close are refused (the loop task's ropes have them 0.067 radii
+# apart at the least: 2 cm segments in 30 cm).
 GENERIC_TOLERANCE = 1e-6
 # Projection directions tried in turn, from 12 degrees off the z axis (the view down on a
 # table) over the upper hemisphere, at golden-angle azimuths.
@@ -60,17 +61,17 @@ def knot_type(points, closed: bool = False) -> str:
     Raises
     ------
     ValueError
-        For `points` not of shape (N, 3), with fewer than 4 points or a non-finite entry, for
-        a `closed` that is not a bool, or for a curve that passes through itself (within 1e-6
-        of its radius; a flat curve that crosses itself has no over and under), or an open
-        rope whose closure passes through it.
+        For `points` not of shape (N, 3), with fewer than 4 points or a non-finite entry, all
+        at one place, or with two consecutive points that coincide (within 1e-6 of the
+        curve's radius; a closed curve may repeat its first point at the end), for a `closed`
+        that is not a bool, or for a curve that passes through itself (within 1e-6 of its
+        radius; a flat curve that crosses itself has no over and under), or an open rope
+        whose closure passes through it.
     """
     points = as_points(points, "points", dim=3, min_points=4)
     if not isinstance(closed, bool | np.bool_):
         raise ValueError(f"Expected `closed` to be True or False, got {closed!r}.")
     curve = _normalised_polygon(points, bool(closed))
-    if len(curve) < 3:
-        return "unknot"
     polynomial = _alexander_polynomial(curve)
     if polynomial is None:
         what = "a curve that does not" if closed else "a rope whose closure does not"
@@ -84,19 +85,24 @@ def knot_type(points, closed: bool = False) -> str:
 
 def _normalised_polygon(points: np.ndarray, closed: bool) -> np.ndarray:
     """The closed polygon, centred on the points' centroid in units of their largest distance
-    from it, without repeated consecutive points; an open rope with its closure appended."""
+    from it; an open rope with its closure appended. ValueError for points all at one place
+    or consecutive points that coincide (a closed curve's repeated first point is dropped)."""
     centred = points - points.mean(axis=0)
     radius = float(np.max(np.linalg.norm(centred, axis=1)))
     if radius == 0.0:
-        return centred[:1]
+        raise ValueError("Expected `points` to be a curve, got every point at one place.")
     curve = centred / radius
+    if closed and np.linalg.norm(curve[-1] - curve[0]) <= GENERIC_TOLERANCE:
+        curve = curve[:-1]  # the first point repeated at the end
     steps = np.linalg.norm(np.diff(curve, axis=0), axis=1)
-    curve = curve[np.concatenate([[True], steps > GENERIC_TOLERANCE])]
+    if np.any(steps <= GENERIC_TOLERANCE):
+        first = int(np.argmax(steps <= GENERIC_TOLERANCE))
+        raise ValueError(
+            f"Expected `points` to have no two consecutive points that coincide, got points "
+            f"{first} and {first + 1} within {GENERIC_TOLERANCE:g} of the curve's radius "
+            f"({radius:.3g}) of each other."
+        )
     if closed:
-        while len(curve) > 1 and np.linalg.norm(curve[-1] - curve[0]) <= GENERIC_TOLERANCE:
-            curve = curve[:-1]
-        return curve
-    if len(curve) < 2:
         return curve
     return np.vstack([curve, CLOSURE_RADIUS * _closure_arc(curve)])
 

@@ -26,6 +26,10 @@ DEFAULT_GAP_STEPS = 5
 AHEAD_CONE_DEG = 60.0
 # Half-angle of the cone in which points beyond a hidden stretch are looked for.
 GAP_CONE_DEG = 30.0
+# Fewest points of the cloud at distinct places (in distinct cubes of a third of a step) that
+# the walk traces: one alone gives only a direction from the root, or none, where a straight
+# rope would be made up. The shipped camera configs' clouds have 136 or more.
+MIN_TRACE_POINTS = 2
 
 
 def trace_rope(cloud, root, length, nodes: int = 21, *, max_gap=None) -> np.ndarray:
@@ -59,8 +63,10 @@ def trace_rope(cloud, root, length, nodes: int = 21, *, max_gap=None) -> np.ndar
     Raises
     ------
     ValueError
-        For an empty or non-finite cloud, shapes that do not match, a non-positive length or
-        `max_gap`, `nodes` out of range, or a root farther than `max_gap` from every point.
+        For a non-finite cloud, one of fewer than `MIN_TRACE_POINTS` (2) points at distinct
+        places (length / 120 apart, a third of the walk's step), shapes that do not match, a
+        non-positive length or `max_gap`, `nodes` out of range, or a root farther than
+        `max_gap` from every point.
     """
     cloud = as_points(cloud, "cloud")
     dim = cloud.shape[1]
@@ -78,6 +84,12 @@ def trace_rope(cloud, root, length, nodes: int = 21, *, max_gap=None) -> np.ndar
             "from its nearest point: the trace starts at the root."
         )
     points = _voxel_means(cloud, step / 3.0)
+    if len(points) < MIN_TRACE_POINTS:
+        raise ValueError(
+            f"Expected `cloud` to have at least {MIN_TRACE_POINTS} points at distinct places "
+            f"(length / {3 * WALK_STEPS} = {step / 3.0:.3g} apart) to trace a rope in, got "
+            f"{len(points)}."
+        )
     walked = _walk(points, root, step, length, max_gap)
     return resample_curve(walked, nodes)
 

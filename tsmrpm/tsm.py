@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from tsmrpm._validation import as_array, as_config, as_count, as_points, as_real_array, as_scalar
 from tsmrpm.cpd import CPDConfig, CPDRegistration, cpd
@@ -24,6 +25,15 @@ _CANCELLED = 1e-9
 # Most nodes a curve is resampled to (`rope_nodes`, resample_curve's `count`): a registration
 # of N nodes sets up N x N matrices and an O(N^3) decomposition.
 MAX_NODES = 10_000
+# Most a test curve's segments may be, on median, times the distance from their first node to
+# its nearest other node: 1 for nodes in order. The shipped configs' curves reach 1.0 (exact
+# and traced ropes), 1.8 (noise.toml's 1 cm noise, a fifth of the nodes dropped); an
+# unordered cloud of 21 points 6 to 15, of 200 points over 100.
+MAX_SEGMENT_TO_NEAREST = 3.0
+# With `rope_length`: the factor by which the test curve's length may differ from it. The
+# shipped configs' curves lie within 0.85 (dropped free ends) and 1.57 (1 cm noise on 2 cm
+# segments); units off by 1000, or an unordered cloud (tens of lengths), lie far outside.
+ROPE_LENGTH_FACTOR = 3.0
 
 
 @dataclass(frozen=True)
@@ -141,6 +151,21 @@ def tsm_transfer(
         from the root, whether or not the camera saw it. `shapes[0]` is then the observed
         curve as that rope, and `positions[0]` its node j_G.
 
+    Raises
+    ------
+    ValueError
+        For arguments of the wrong shape, type or range, and for a `test_points` that is not
+        a curve's nodes in order: repeated consecutive nodes, or segments more than
+        `MAX_SEGMENT_TO_NEAREST` (3) times, on median, the distance from a node to its nearest
+        other node (an unordered cloud: trace it first, `tsmrpm.trace_rope`); with
+        `rope_length`, also for a curve whose length differs from it by more than a factor
+        `ROPE_LENGTH_FACTOR` (3; units that differ, or a cloud). The message names the
+        argument.
+    TypeError
+        For a `config` or `registration` of the wrong class.
+
+    Notes
+    -----
     Theorem 1 with a known length (the paper's Theorem 1, Eq. 12 and 15): with `rope_length` L,
     every shape integrates unit tangents over segments of L / (rope_nodes - 1), so every
     planned shape has length L, and node j of every frame lies within its arc length
@@ -201,6 +226,9 @@ def tsm_transfer(
     train_tangents = unit_tangents(train_frames, "train_frames")  # (T, N-1, n)
     test_tangents = unit_tangents(test_points, "test_points")  # (N'-1, n)
     lengths = np.linalg.norm(np.diff(test_points, axis=0), axis=1)
+    _check_ordered(test_points, lengths)
+    if rope_length is not None:
+        _check_length(lengths, rope_length)
     if (
         rope_nodes is not None
         and rope_length is not None
@@ -312,6 +340,33 @@ def _check_rope(rope_length, rope_nodes, train_nodes: int, variant: str) -> int 
             f"most {MAX_NODES}, got {rope_nodes!r}."
         )
     return int(rope_nodes)
+
+
+def _check_ordered(test_points: np.ndarray, lengths: np.ndarray) -> None:
+    """Refuse a test curve whose consecutive nodes are not neighbours: its segments, on
+    median, more than MAX_SEGMENT_TO_NEAREST times the distance from their first node to its
+    nearest other node (a cloud in any order, not a curve)."""
+    nearest = cKDTree(test_points).query(test_points[:-1], k=2)[0][:, 1]
+    with np.errstate(divide="ignore"):
+        ratio = float(np.median(lengths / nearest))  # repeated nodes elsewhere: inf
+    if ratio > MAX_SEGMENT_TO_NEAREST:
+        raise ValueError(
+            "Expected `test_points` to be a curve's nodes in order, root first, got segments "
+            f"{ratio:.3g} times (on median) the distance from a node to its nearest other node, "
+            f"more than {MAX_SEGMENT_TO_NEAREST:g}: an unordered cloud? Trace the rope in it "
+            "first (`tsmrpm.trace_rope`)."
+        )
+
+
+def _check_length(lengths: np.ndarray, rope_length: float) -> None:
+    """Refuse a test curve whose length is more than ROPE_LENGTH_FACTOR from `rope_length`."""
+    length = float(np.sum(lengths))
+    if not rope_length / ROPE_LENGTH_FACTOR <= length <= ROPE_LENGTH_FACTOR * rope_length:
+        raise ValueError(
+            f"Expected `test_points` to be a curve within a factor {ROPE_LENGTH_FACTOR:g} of "
+            f"`rope_length` = {rope_length:g} long, got {length:.3g}: are both in the same "
+            "units, and the points the rope's nodes in order?"
+        )
 
 
 def _is_rope(lengths: np.ndarray, rope_length: float, rope_nodes: int) -> bool:

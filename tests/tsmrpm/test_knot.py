@@ -257,12 +257,19 @@ def test_an_open_rope_through_its_closure_is_refused():
         knot_type(trefoil(np.linspace(0.0, 2.0 * np.pi, 120, endpoint=False)))
 
 
-def test_repeated_points_and_a_repeated_first_point_change_nothing():
+def test_a_repeated_first_point_closing_the_curve_changes_nothing():
     points = trefoil()
-    doubled = np.repeat(points, 2, axis=0)
-    assert knot_type(doubled, closed=True) == "trefoil"
     assert knot_type(np.vstack([points, points[:1]]), closed=True) == "trefoil"
-    assert knot_type(np.zeros((5, 3))) == "unknot"
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_coinciding_consecutive_points_and_a_single_place_are_refused(closed):
+    with pytest.raises(ValueError, match="`points` to have no two consecutive points that"):
+        knot_type(np.repeat(trefoil(), 2, axis=0), closed=closed)
+    with pytest.raises(ValueError, match="points 3 and 4 within 1e-06 of the curve's radius"):
+        knot_type(np.insert(trefoil(), 4, trefoil()[3] + 1e-9, axis=0), closed=closed)
+    with pytest.raises(ValueError, match="`points` to be a curve, got every point at one"):
+        knot_type(np.zeros((10, 3)), closed=closed)
 
 
 @pytest.mark.parametrize(

@@ -224,6 +224,8 @@ def test_nodes_sets_the_resolution():
         ({"nodes": 1}, "`nodes`.*integer in \\[2, "),
         ({"nodes": 2.5}, "`nodes`"),
         ({"max_gap": 0.0}, "`max_gap`.*> 0"),
+        ({"cloud": [[0.0, 0.0]]}, "`cloud` to have at least 2 points at distinct places.*got 1"),
+        ({"cloud": np.full((30, 2), 0.01)}, "`cloud` to have at least 2 points.*got 1"),
         ({"root": [-0.1, 0.0]}, "`root` within `max_gap` = 0.05"),
     ],
 )

@@ -215,3 +215,24 @@ def test_a_registration_of_other_clouds_is_refused():
         tsm_transfer(demo, l_rope(0.12, 120.0), 20, registration=other)
     with pytest.raises(ValueError, match="registration"):
         tsm_transfer(demo, l_rope(0.12, 120.0), 20, variant="tangent", registration=other)
+
+
+def test_an_unordered_cloud_is_refused_naming_test_points():
+    demo = straightening_demo()
+    rng = np.random.default_rng(0)
+    cloud = l_rope()[rng.permutation(21)]
+    with pytest.raises(ValueError, match="`test_points` to be a curve's nodes in order"):
+        tsm_transfer(demo, cloud, 20)
+    with pytest.raises(ValueError, match="`test_points` to be a curve's nodes in order"):
+        tsm_transfer(demo, cloud, 20, rope_length=curve_length(l_rope()))
+
+
+@pytest.mark.parametrize("scale", [1000.0, 1e-3])
+def test_a_curve_far_from_the_rope_length_is_refused_naming_both(scale):
+    demo, test = straightening_demo(), l_rope()
+    length = curve_length(test)
+    with pytest.raises(
+        ValueError, match="`test_points` to be a curve within a factor 3 of `rope_length`"
+    ):
+        tsm_transfer(demo, test * scale, 20, rope_length=length)
+    tsm_transfer(demo, test, 20, rope_length=2.5 * length)  # within the factor: planned
