@@ -315,6 +315,23 @@ def parse_config(data: dict, source: str = "<config>", base: Path | None = None)
         sweep=tuple(sweep),
         task_settings=task_settings,
     )
+    engine = ENGINES.get(config.simulation.engine)
+    if config.simulation.rope.segments > engine.max_segments:
+        raise ConfigError(
+            f"{source}: simulation.rope.segments is {config.simulation.rope.segments}; the "
+            f"{engine.name} engine keeps at most {engine.max_segments} right"
+            + "".join(
+                f"; {other.name} takes up to {other.max_segments}"
+                for other in map(ENGINES.get, ENGINES.names())
+                if other.max_segments >= config.simulation.rope.segments
+            )  # fmt: skip
+        )
+    if config.observation.needs_scene and not engine.renders:
+        raise ConfigError(
+            f"{source}: the {config.observation.name} observation renders the scene, which the "
+            f"{engine.name} engine's scene does not: observe the nodes, or run on an engine "
+            "that renders"
+        )
     states = len(config.states)
     if config.trials is not None and max(config.trials) >= states:
         raise ConfigError(
@@ -635,9 +652,27 @@ def _simulation(table: dict, source: str, defaults: SimConfig) -> SimConfig:
     rope = simulation.pop("rope", {})
     if not isinstance(rope, dict):
         raise ConfigError(f"{source}: [simulation.rope] must be a table")
+    _check_engine_settings(
+        simulation.get("engine", defaults.engine),
+        [*simulation, *(f"rope.{key}" for key in rope)],
+        source,
+    )
     rope = _dataclass(RopeConfig, rope, source, "simulation.rope", **_fields(defaults.rope))
     others = {k: v for k, v in _fields(defaults).items() if k != "rope"}
     return _dataclass(SimConfig, simulation, source, "simulation", rope=rope, **others)
+
+
+def _check_engine_settings(engine: str, keys: list[str], source: str) -> None:
+    """Refuse a setting of [simulation] that only another engine uses."""
+    chosen = ENGINES.get(engine)
+    for name in ENGINES.names():
+        other = ENGINES.get(name)
+        for key in keys:
+            if other is not chosen and key in other.own_settings and key not in chosen.own_settings:
+                raise ConfigError(
+                    f"{source}: simulation.{key} is a setting of the {other.name} engine, and "
+                    f"this config's engine is {chosen.name}"
+                )
 
 
 def _fields(record: Any) -> dict[str, Any]:
