@@ -104,3 +104,24 @@ def test_the_environment_runs_on_mujoco():
         assert env.render().shape[2] == 3
     finally:
         env.close()
+
+
+def test_without_mujoco_a_mujoco_config_says_which_extra_to_install(tmp_path):
+    # The interpreter as it would be without the mujoco extra: `import mujoco` fails.
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['mujoco'] = None\n"
+        "from tsmrpm_bench.cli import main\n"
+        f"raise SystemExit(main(['run', '--config', 'paper-mujoco', '--out', {str(tmp_path)!r}, "
+        "'--limit', '1']))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+    )
+
+    assert result.returncode == 2
+    assert "pip install 'tsmrpm[mujoco]'" in result.stderr
+    said = [line for line in result.stderr.splitlines() if "build time" not in line]
+    assert len(said) == 1 and "Traceback" not in result.stderr  # one line (and PyBullet's banner)
