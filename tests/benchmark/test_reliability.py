@@ -158,7 +158,7 @@ def _as_directory(out: Path) -> None:
 
 
 REPORT_DAMAGE = [
-    ("cut mid-row", _cut_mid_row, "cells, the header 26: the file was cut short"),
+    ("cut mid-row", _cut_mid_row, "cells, the header 27: the file was cut short"),
     (
         "cut in its last cell",
         lambda out: (out / "trials.csv").write_bytes((out / "trials.csv").read_bytes()[:-3]),
