@@ -206,7 +206,7 @@ class CameraObservation(ObservationDefaults):
 
     def report_figures(self, trials, config, demo, folder):
         """The camera trial figure (`camera_figure`): what a camera saw and the plans made of
-        it; it replays the trial, so it needs PyBullet."""
+        it; it replays the trial, so it needs the run's engine."""
         from tsmrpm_bench.report.figures import Figures, replayable
 
         if blocked := replayable(config, demo, trials, ("camera_trial.png",)):

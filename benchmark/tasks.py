@@ -248,9 +248,8 @@ class RopeTask:
         if blocked := replayable(config, demo, trials, ("steps.png",), shown):
             return Figures(notes=(blocked,))
         methods = list(dict.fromkeys(trials["method"]))
-        replay = replays()
-        assert shown is not None and replay is not None  # else `replayable` says why
-        drawn = replay.steps_figure(
+        assert shown is not None  # else `replayable` says why
+        drawn = replays().steps_figure(
             shown.trial_id, methods, config, demo, folder / "steps.png", shown.why
         )
         return Figures(drawn=(drawn,))

@@ -42,10 +42,9 @@ def report_figures(trials: pd.DataFrame, config, demo, folder: Path, conditions)
     shown = showcase(trials)
     if blocked := replayable(config, demo, trials, SHOWCASE_FILES, shown):
         return Figures(tuple(drawn), (blocked,))
-    replay = replays()
-    assert shown is not None and replay is not None  # else `replayable` says why
+    assert shown is not None  # else `replayable` says why
     methods = list(dict.fromkeys(trials["method"]))
-    drawn += replay.trial_figures(shown.trial_id, methods, config, demo, folder, shown.why)
+    drawn += replays().trial_figures(shown.trial_id, methods, config, demo, folder, shown.why)
     return Figures(tuple(drawn))
 
 

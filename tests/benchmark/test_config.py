@@ -342,5 +342,7 @@ def test_the_default_engine_leaves_the_fingerprint_as_it_was():
     named = parse_config({"simulation": {"engine": "pybullet"}})
     assert named.fingerprint() == parse_config({}).fingerprint()
     assert "engine" not in named.to_dict()["simulation"]
-    with pytest.raises(ConfigError, match="simulation.engine must be one of pybullet, got 'ode'"):
+    with pytest.raises(
+        ConfigError, match="simulation.engine must be one of mujoco, pybullet, got 'ode'"
+    ):
         parse_config({"simulation": {"engine": "ode"}})

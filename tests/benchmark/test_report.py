@@ -342,7 +342,8 @@ def test_the_report_writes_its_tables_and_row_figures_without_pybullet(smoke_run
     assert not figures & {"trial.png", "tangent_graphs.png", "final_shapes.png"}
     text = " ".join((out / "report.md").read_text().split())
     assert (
-        "(trial.png, tangent_graphs.png, final_shapes.png) are left out: they need PyBullet" in text
+        "(trial.png, tangent_graphs.png, final_shapes.png) are left out: they need pybullet, "
+        "the pybullet engine, which is not installed here" in text
     )
     assert (out / "table1.md").is_file() and (out / "table1.csv").is_file()
 
