@@ -308,9 +308,10 @@ def test_a_trial_runs_in_the_scene_of_the_config_s_engine(tmp_path):
         rows[name] = read_csv(out / "trials.csv")[1][0]
     assert engine.OPENED == ["counted-pybullet"]  # the demonstration's scene, in this process
     assert rows["counted"]["config_id"] != rows["plain"]["config_id"]
-    timing = {"config_id", "registration_s", "wall_s"}
-    assert {k: v for k, v in rows["counted"].items() if k not in timing} == {
-        k: v for k, v in rows["plain"].items() if k not in timing
+    assert rows["counted"]["engine"] == "counted-pybullet" and rows["plain"]["engine"] == "pybullet"
+    named = {"config_id", "engine", "registration_s", "wall_s"}
+    assert {k: v for k, v in rows["counted"].items() if k not in named} == {
+        k: v for k, v in rows["plain"].items() if k not in named
     }  # the same physics under another name: the same row
 
 
