@@ -202,7 +202,7 @@ def make_plans(
             planned[name] = PlannedMethod(None, float("nan"), error)
             continue
         registration, seconds, failure = None, 0.0, None
-        if request is not None:
+        if request is not None and not releases_only(demonstration.steps[step]):
             if request not in shared:
                 started = time.perf_counter()
                 try:
@@ -260,6 +260,63 @@ def _yaws(rotations: np.ndarray) -> np.ndarray:
     return np.unwrap(np.arctan2(rotations[:, 1, 0], rotations[:, 0, 0]))
 
 
+def releases_only(step: DemoStep) -> bool:
+    """Whether the demonstration's `step` only lets go (no grasp, no motion): there is nothing
+    to transfer, so no method registers for it and each plans its releases."""
+    return not step.step.grasps and not step.step.motions
+
+
+def held_nodes(demonstration: Demonstration, step: int) -> dict[str, int]:
+    """The node each arm holds while the demonstration's `step` moves (after its releases and
+    grasps), by arm: what the teacher's grasps of that step and the earlier ones leave."""
+    holding: dict[str, int] = {}
+    for demo_step in demonstration.steps[: step + 1]:
+        for arm in demo_step.step.releases:
+            holding.pop(arm, None)
+        for grasp in demo_step.step.grasps:
+            holding[grasp.arm] = grasp.node
+    return holding
+
+
+@dataclass(frozen=True)
+class ArmPath:
+    """One moving arm's transferred path: the node it grasps in the step (an index of the
+    observed points or of the rope, `on`; unused where it grasps nothing), its waypoints
+    (T, 3) and its yaws (T,)."""
+
+    grasp_index: int
+    waypoints: np.ndarray
+    yaws: np.ndarray
+    on: str = "points"
+
+
+def arms_plan(step: DemoStep, observation: Observation, paths: dict[str, ArmPath]) -> Plan:
+    """The plan of a step whose every moving arm is transferred (`paths`, by arm): each
+    moving arm makes its transferred grasp, if the teacher grasped with it in this step, and
+    follows its path; a grasp by an arm that does not move must be on the root (observed
+    point 0, at the root pose's yaw), as in `step_plan`. A step that only lets go plans its
+    releases."""
+    grasps = []
+    for grasp in step.step.grasps:
+        path = paths.get(grasp.arm)
+        if path is not None:
+            yaw = float(path.yaws[0])
+            grasps.append(PlannedGrasp(grasp.arm, path.grasp_index, yaw, grasp.rigid, path.on))
+        elif grasp.node == 0:
+            root_yaw = observation.root_pose[2]
+            grasps.append(PlannedGrasp(grasp.arm, 0, root_yaw, grasp.rigid, "points"))
+        else:
+            raise ValueError(
+                f"Expected the demonstration's grasps by arms that do not move on the root, got "
+                f"node {grasp.node} by the {grasp.arm} arm."
+            )
+    motions = tuple(
+        Motion(motion.arm, paths[motion.arm].waypoints, paths[motion.arm].yaws)
+        for motion in step.step.motions
+    )
+    return Plan(tuple(grasps), motions, step.step.releases)
+
+
 def step_plan(
     step: DemoStep,
     observation: Observation,
@@ -298,6 +355,22 @@ def warped_plan(
     return step_plan(step, observation, grasp, positions, _yaws(rotations))
 
 
+def warped_arms_plan(step: DemoStep, observation: Observation, registration: Registration) -> Plan:
+    """The plan of a step with several moving arms, each arm's gripper poses warped by the
+    step's one registration (Eq. 8-9); an arm that grasps takes the observed point nearest
+    its first warped waypoint."""
+    paths = {}
+    for arm_index, motion in enumerate(step.step.motions):
+        warped = warp_poses(
+            registration, step.tcp_positions[arm_index], step.tcp_rotations[arm_index]
+        )
+        assert warped.rotations is not None  # rotations in, rotations out
+        first = warped.positions[0, : observation.dim]
+        grasp = int(np.argmin(np.linalg.norm(observation.points - first, axis=1)))
+        paths[motion.arm] = ArmPath(grasp, warped.positions, _yaws(warped.rotations))
+    return arms_plan(step, observation, paths)
+
+
 def tangent_plan(step: DemoStep, observation: Observation, transfer: TSMTransfer, on: str) -> Plan:
     """The plan of a tangent space mapping (Eq. 11-13, by any registration): its path (a
     planar one at the demonstration's heights), its grasp of Eq. (11) on the points or the
@@ -331,8 +404,12 @@ class TpsRpm(MethodDefaults):
         observation: Observation,
         registration: Registration | None,
     ) -> Plan:
-        assert registration is not None  # `registration` always requests one
         demo_step = demonstration.steps[step]
+        if releases_only(demo_step):
+            return arms_plan(demo_step, observation, {})
+        assert registration is not None  # `registration` always requests one
+        if len(demo_step.step.motions) > 1:
+            return warped_arms_plan(demo_step, observation, registration)
         warped = warp_poses(registration, demo_step.tcp_positions[0], demo_step.tcp_rotations[0])
         assert warped.rotations is not None  # rotations in, rotations out
         return warped_plan(demo_step, observation, warped.positions, warped.rotations)
@@ -384,6 +461,10 @@ class TsmRpm(MethodDefaults):
         registration: Registration | None,
     ) -> Plan:
         demo_step = demonstration.steps[step]
+        if releases_only(demo_step):
+            return arms_plan(demo_step, observation, {})
+        if len(demo_step.step.motions) > 1:
+            return self._plan_arms(demonstration, step, observation, registration)
         # The tangent graphs share the arc-length axis: one rotation start (Eq. 10).
         tangent = self.variant != "cartesian"
         transfer = tsm_transfer(
@@ -398,6 +479,54 @@ class TsmRpm(MethodDefaults):
         )
         on_rope = self.known_length or observation.rope is not None
         return tangent_plan(demo_step, observation, transfer, "rope" if on_rope else "points")
+
+    def _plan_arms(
+        self,
+        demonstration: Demonstration,
+        step: int,
+        observation: Observation,
+        registration: Registration | None,
+    ) -> Plan:
+        """Two moving arms: each gripper follows the node it holds on the predicted rope
+        (Eq. 12, the shape of every frame integrated from the observed root), carried with
+        the demonstration's root as it moved (turned as the tangents are, `alignment`), at
+        the demonstration's offset of its TCP from that node, turned likewise; its yaw is the
+        demonstration's turned by the alignment. Both held nodes lie on one predicted rope of
+        the rope's length, so the grippers are never planned farther apart than the rope
+        between them (Theorem 1), but for the demonstration's own offsets."""
+        demo_step = demonstration.steps[step]
+        dim = observation.dim
+        holding = held_nodes(demonstration, step)
+        tangent = self.variant != "cartesian"
+        on = "rope" if self.known_length or observation.rope is not None else "points"
+        train = demo_step.nodes[:, :, :dim]
+        paths = {}
+        for arm_index, motion in enumerate(demo_step.step.motions):
+            node = holding.get(motion.arm)
+            if node is None:
+                raise ValueError(
+                    f"Expected the {motion.arm} arm to hold the rope while it moves: TSM-RPM "
+                    "transfers a gripper by the node it holds."
+                )
+            transfer = tsm_transfer(
+                train,
+                traced(observation),
+                node,
+                config=replace(self.rpm, rotation_starts=1) if tangent else self.rpm,
+                variant=self.variant,
+                fixed_pairs=list(_root_pairs(self.anchored)) or None,
+                registration=registration,
+                rope_length=observation.rope_length_m if self.known_length else None,
+            )
+            turn = transfer.alignment
+            root_shift = (train[:, 0] - train[0, 0]) @ turn.T
+            offset = (demo_step.tcp_positions[arm_index][:, :dim] - train[:, node]) @ turn.T
+            waypoints = transfer.positions + root_shift + offset
+            if dim == 2:
+                waypoints = np.hstack([waypoints, demo_step.tcp_positions[arm_index][:, 2:]])
+            yaws = _yaws(demo_step.tcp_rotations[arm_index]) + np.arctan2(turn[1, 0], turn[0, 0])
+            paths[motion.arm] = ArmPath(transfer.grasp_index, waypoints, yaws, on)
+        return arms_plan(demo_step, observation, paths)
 
 
 @dataclass(frozen=True)
@@ -422,6 +551,16 @@ class Scripted(MethodDefaults):
     ) -> Plan:
         demo_step = demonstration.steps[step]
         origin, rotation = root_frame(observation.root_pose)
+        if len(demo_step.step.motions) != 1:  # none (releases only), or two arms
+            holding = held_nodes(demonstration, step)
+            paths = {}
+            for motion in demo_step.step.motions:
+                carried = np.array(motion.waypoints, dtype=float)
+                carried[:, :2] = carried[:, :2] @ rotation.T + origin
+                turned = np.asarray(motion.yaws) + observation.root_pose[2]
+                node = holding.get(motion.arm, -1)
+                paths[motion.arm] = ArmPath(node, carried, turned, "rope")
+            return arms_plan(demo_step, observation, paths)
         waypoints = np.array(demo_step.step.motions[0].waypoints, dtype=float)
         waypoints[:, :2] = waypoints[:, :2] @ rotation.T + origin
         yaws = np.asarray(demo_step.step.motions[0].yaws) + observation.root_pose[2]

@@ -515,6 +515,8 @@ class Demonstration:
                     "motions": [motion.arm for motion in step.motions],
                     "grasp_index": demo_step.grasp_index,
                 }
+                # A step's own settling, where it has one (files of steps without keep their form).
+                | ({} if step.settle_s is None else {"settle_s": step.settle_s})
             )
             for name in ("nodes", "tcp_positions", "tcp_rotations", "final_nodes"):
                 arrays[f"step{k}_{name}"] = getattr(demo_step, name)
@@ -550,6 +552,7 @@ class Demonstration:
                         releases=tuple(layout["releases"]),
                         grasps=tuple(Grasp(**grasp) for grasp in layout["grasps"]),
                         motions=motions,
+                        settle_s=layout.get("settle_s"),
                     )
                     steps.append(
                         DemoStep(

@@ -196,9 +196,10 @@ class TrialRecorder:
         return TrialOutcome(row, tuple(self.observed), tuple(self.plans), execution)
 
 
-def resolve(plan: Plan, observed: Observed, segments: int) -> Step:
+def resolve(plan: Plan, observed: Observed, segments: int, settle_s: float | None = None) -> Step:
     """A method's plan as sent to the robot: its grasps on rope nodes (of a rope of
-    `segments` segments)."""
+    `segments` segments), settling `settle_s` after its motions (the demonstration step's own;
+    None: the scene's)."""
     grasps = []
     for grasp in plan.grasps:
         on_rope = grasp.on == "rope"
@@ -207,7 +208,7 @@ def resolve(plan: Plan, observed: Observed, segments: int) -> Step:
             raise ValueError(f"Expected the plan's grasp on a rope node in [0, {segments}], "
                              f"got node {node}.")  # fmt: skip
         grasps.append(Grasp(grasp.arm, node, grasp.yaw, grasp.rigid))
-    return Step(plan.releases, tuple(grasps), plan.motions)
+    return Step(plan.releases, tuple(grasps), plan.motions, settle_s)
 
 
 class _MethodTrial(TrialRecorder):
@@ -247,7 +248,9 @@ class _MethodTrial(TrialRecorder):
                 return self.failed(Status.ERROR, error_message(planned.error), run)
             assert planned.plan is not None  # a method that did not fail planned
             self.registration_s = (self.registration_s or 0.0) + planned.registration_s
-            step = resolve(planned.plan, observed, self.trial.simulation.rope.segments)
+            segments = self.trial.simulation.rope.segments
+            settle_s = self.demo.steps[index].step.settle_s
+            step = resolve(planned.plan, observed, segments, settle_s)
             self.plans.append(step)
             if problem := held_twice(step, run):
                 return self.failed(Status.UNPLANNABLE, problem, run)

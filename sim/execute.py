@@ -45,6 +45,7 @@ class Run:
         self.frames: list[tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]] = []
         self.nodes_now = np.empty((scene.config.rope.segments + 1, 3))
         self.settle_ticks = int(round(scene.config.settle_s / scene.config.time_step_s))
+        self.end_settle_ticks = self.settle_ticks  # after the current step's motions
         self.finished: Execution | None = None
         # The current step's motions, moving arms and where their tracking stands.
         self.motions: list[Motion] = []
@@ -123,6 +124,9 @@ class Run:
         self.moving = [self.arm(motion.arm) for motion in motions]
         self.current = [arm.tcp_position() for arm in self.moving]
         self.current_yaw = [float(motion.yaws[0]) for motion in motions]
+        self.end_settle_ticks = self.settle_ticks
+        if step.settle_s is not None:
+            self.end_settle_ticks = int(round(step.settle_s / self.scene.config.time_step_s))
         for _ in range(self.settle_ticks):
             if message := self.tick(0):
                 return self.end("sim_error", message)
@@ -236,8 +240,9 @@ class Run:
 
     def end_step(self, last_frame: int) -> Execution | None:
         """End the step whose last frame was `last_frame`: the rope settles; the run's
-        outcome if it ended (a failure or a severed rope), else None."""
-        for _ in range(self.settle_ticks):
+        outcome if it ended (a failure or a severed rope), else None. It settles the step's
+        `settle_s` where it gives one."""
+        for _ in range(self.end_settle_ticks):
             if message := self.tick(last_frame):
                 return self.end("sim_error", message)
         self.records.append(self._record())

@@ -104,13 +104,20 @@ class Step:
         Then the grasps to make, in order.
     motions : tuple of Motion
         One or both arms' paths; at most one per arm.
+    settle_s : float, optional
+        How long the rope settles after the motions (default None: the scene's
+        `SimConfig.settle_s`); a step of releases alone with a long settle lets the rope
+        rest free (the overhand task's last step).
     """
 
     releases: tuple[str, ...] = ()
     grasps: tuple[Grasp, ...] = ()
     motions: tuple[Motion, ...] = ()
+    settle_s: float | None = None
 
     def __post_init__(self):
+        if self.settle_s is not None and not (np.isfinite(self.settle_s) and self.settle_s >= 0):
+            raise ValueError(f"Expected `settle_s` >= 0 or None, got {self.settle_s!r}.")
         for arm in self.releases:
             _check_arm(arm, "Step.releases")
         arms = [motion.arm for motion in self.motions]
