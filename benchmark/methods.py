@@ -278,6 +278,20 @@ def held_nodes(demonstration: Demonstration, step: int) -> dict[str, int]:
     return holding
 
 
+def clamped_node(demonstration: Demonstration, step: int) -> int:
+    """The node a rigid grasp holds while the demonstration's `step` moves (a clamp pins the
+    rope's position and direction there), the root's where none does."""
+    rigid: dict[str, int] = {}
+    for demo_step in demonstration.steps[: step + 1]:
+        for arm in demo_step.step.releases:
+            rigid.pop(arm, None)
+        for grasp in demo_step.step.grasps:
+            rigid.pop(grasp.arm, None)
+            if grasp.rigid:
+                rigid[grasp.arm] = grasp.node
+    return min(rigid.values(), default=0)
+
+
 @dataclass(frozen=True)
 class ArmPath:
     """One moving arm's transferred path: the node it grasps in the step (an index of the
@@ -487,19 +501,42 @@ class TsmRpm(MethodDefaults):
         observation: Observation,
         registration: Registration | None,
     ) -> Plan:
-        """Two moving arms: each gripper follows the node it holds on the predicted rope
-        (Eq. 12, the shape of every frame integrated from the observed root), carried with
-        the demonstration's root as it moved (turned as the tangents are, `alignment`), at
-        the demonstration's offset of its TCP from that node, turned likewise; its yaw is the
-        demonstration's turned by the alignment. Both held nodes lie on one predicted rope of
-        the rope's length, so the grippers are never planned farther apart than the rope
-        between them (Theorem 1), but for the demonstration's own offsets."""
+        """Two moving arms: each gripper follows the node it holds on the predicted rope of
+        every frame (Eq. 12), integrated from the clamped node (`clamped_node`: where a rigid
+        grasp pins the rope's position and direction; the root where none does), which is
+        carried as the demonstration's moved (turned as the tangents are, `alignment`). The
+        gripper keeps the demonstration's offset of its TCP from its node, turned likewise;
+        its yaw is the demonstration's turned by the alignment. Both held nodes lie on one
+        predicted rope of the rope's length, so the grippers are never planned farther apart
+        than the rope between them (Theorem 1), but for the demonstration's own offsets."""
         demo_step = demonstration.steps[step]
         dim = observation.dim
         holding = held_nodes(demonstration, step)
         tangent = self.variant != "cartesian"
         on = "rope" if self.known_length or observation.rope is not None else "points"
         train = demo_step.nodes[:, :, :dim]
+        transfers: dict[int, TSMTransfer] = {}
+
+        def transfer_of(node: int) -> TSMTransfer:
+            if node not in transfers:
+                transfers[node] = tsm_transfer(
+                    train,
+                    traced(observation),
+                    node,
+                    config=replace(self.rpm, rotation_starts=1) if tangent else self.rpm,
+                    variant=self.variant,
+                    fixed_pairs=list(_root_pairs(self.anchored)) or None,
+                    registration=registration,
+                    rope_length=observation.rope_length_m if self.known_length else None,
+                )
+            return transfers[node]
+
+        anchor = clamped_node(demonstration, step)
+        pinned = transfer_of(anchor)
+        shapes, turn = pinned.shapes, pinned.alignment
+        # The clamped node's test position at every frame: where it lies, moved as the
+        # demonstration's did.
+        carried = shapes[0, pinned.grasp_index] + (train[:, anchor] - train[0, anchor]) @ turn.T
         paths = {}
         for arm_index, motion in enumerate(demo_step.step.motions):
             node = holding.get(motion.arm)
@@ -508,20 +545,10 @@ class TsmRpm(MethodDefaults):
                     f"Expected the {motion.arm} arm to hold the rope while it moves: TSM-RPM "
                     "transfers a gripper by the node it holds."
                 )
-            transfer = tsm_transfer(
-                train,
-                traced(observation),
-                node,
-                config=replace(self.rpm, rotation_starts=1) if tangent else self.rpm,
-                variant=self.variant,
-                fixed_pairs=list(_root_pairs(self.anchored)) or None,
-                registration=registration,
-                rope_length=observation.rope_length_m if self.known_length else None,
-            )
-            turn = transfer.alignment
-            root_shift = (train[:, 0] - train[0, 0]) @ turn.T
+            transfer = transfer_of(node)
+            along = shapes[:, transfer.grasp_index] - shapes[:, pinned.grasp_index]
             offset = (demo_step.tcp_positions[arm_index][:, :dim] - train[:, node]) @ turn.T
-            waypoints = transfer.positions + root_shift + offset
+            waypoints = carried + along + offset
             if dim == 2:
                 waypoints = np.hstack([waypoints, demo_step.tcp_positions[arm_index][:, 2:]])
             yaws = _yaws(demo_step.tcp_rotations[arm_index]) + np.arctan2(turn[1, 0], turn[0, 0])

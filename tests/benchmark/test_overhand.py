@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from tsmrpm_bench.config import load_config
 from tsmrpm_bench.demonstration import record
-from tsmrpm_bench.methods import METHODS, held_nodes
+from tsmrpm_bench.methods import METHODS, clamped_node, held_nodes
 from tsmrpm_bench.overhand import (
     BRIDGE_NODE,
     OVERHAND,
@@ -95,6 +95,8 @@ def test_the_teachers_demonstration_ties_a_trefoil_that_holds_once_let_go(demons
     # Each step's record carries both moving arms.
     assert [len(step.tcp_positions) for step in steps] == [1, 2, 2, 0]
     assert held_nodes(demonstration, 1) == {"root": BRIDGE_NODE, "free": END}
+    # TSM-RPM integrates its predicted rope from the clamped node: the bridge in the tuck.
+    assert [clamped_node(demonstration, k) for k in range(4)] == [0, BRIDGE_NODE, 0, 0]
     assert knot_type(steps[0].final_nodes) == "unknot"
     assert knot_type(steps[2].final_nodes) == "trefoil"  # held by both arms
     assert knot_type(demonstration.final_nodes) == "trefoil"  # after both let go and 1 s rest
