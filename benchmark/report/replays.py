@@ -215,7 +215,11 @@ def steps_figure(
     with open_scene(config.simulation) as scene:
         replays = {method: replay(trial, method, demo, scene) for method in methods}
     steps = len(demo.steps)
-    rows = [("demonstration", [(s.final_nodes, s.tcp_positions[0]) for s in demo.steps])]
+    demonstrated = [
+        (s.final_nodes, s.tcp_positions[0] if len(s.tcp_positions) else np.empty((0, 3)))
+        for s in demo.steps
+    ]  # a step without a motion (one that only lets go) draws no path
+    rows = [("demonstration", demonstrated)]
     for method, outcome in replays.items():
         records = outcome.execution.step_records if outcome.execution is not None else ()
         framed = [

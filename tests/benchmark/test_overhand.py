@@ -166,3 +166,10 @@ def test_a_step_without_a_motion_is_planned_without_a_registration(demonstration
     for planned in make_plans(methods, rest, 0, observation).values():
         assert planned.error is None and planned.plan.releases == ("root", "free")
         assert planned.plan.grasps == () and planned.plan.motions == ()
+
+
+def test_the_reports_step_figure_draws_a_step_that_only_lets_go(config, demonstration, tmp_path):
+    from tsmrpm_bench.report.replays import steps_figure
+
+    path, caption = steps_figure(1, ["scripted"], config, demonstration, tmp_path / "steps.png")
+    assert path.exists() and "Trial 1" in caption
