@@ -173,3 +173,13 @@ def test_the_reports_step_figure_draws_a_step_that_only_lets_go(config, demonstr
 
     path, caption = steps_figure(1, ["scripted"], config, demonstration, tmp_path / "steps.png")
     assert path.exists() and "Trial 1" in caption
+
+
+def test_a_saved_demonstration_keeps_each_steps_own_settling(demonstration, tmp_path):
+    path = tmp_path / "overhand.npz"
+    demonstration.save(path, {"task": "overhand"})
+    loaded, settings = Demonstration.load(path)
+    assert settings == {"task": "overhand"}
+    assert [s.step.settle_s for s in loaded.steps] == [None, None, None, REST_S]
+    assert [len(s.step.motions) for s in loaded.steps] == [1, 2, 2, 0]
+    np.testing.assert_array_equal(loaded.final_nodes, demonstration.final_nodes)
