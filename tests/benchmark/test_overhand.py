@@ -183,3 +183,32 @@ def test_a_saved_demonstration_keeps_each_steps_own_settling(demonstration, tmp_
     assert [s.step.settle_s for s in loaded.steps] == [None, None, None, REST_S]
     assert [len(s.step.motions) for s in loaded.steps] == [1, 2, 2, 0]
     np.testing.assert_array_equal(loaded.final_nodes, demonstration.final_nodes)
+
+
+def test_a_step_that_severs_the_rope_ends_the_trial_there(config, demonstration, scene):
+    # A method whose tuck sends the bridge 2 m up: the root arm pulls the rope apart.
+    from dataclasses import dataclass
+
+    from tsmrpm_bench.methods import Scripted
+
+    @dataclass(frozen=True)
+    class FarBridge(Scripted):
+        name: str = "far-bridge"
+
+        def plan(self, demonstration, step, observation, registration):
+            plan = super().plan(demonstration, step, observation, registration)
+            if step != 1:
+                return plan
+            free, root = plan.motions
+            raised = root.waypoints.copy()
+            raised[1:, 2] = 2.0
+            return replace(plan, motions=(free, replace(root, waypoints=raised)))
+
+    trial = replace(config.trial(1), methods=(FarBridge(),))
+    (outcome,) = run_trial(trial, demonstration, scene)
+    row = outcome.row
+    assert row["status"] == "ok" and row["severed"] and row["severed_step"] == 1
+    assert row["steps_completed"] == 1 and row["failed_step"] == 1
+    # The plan overstretches the rope too: both cost the reward.
+    assert row["tied"] is False and row["overstretched"] and OVERHAND.reward(row) == -20.0
+    assert len(outcome.plans) == 2 and len(outcome.execution.step_records) == 2
