@@ -32,7 +32,18 @@ from typing import Any, ClassVar
 import numpy as np
 from tsmrpm_bench.grid import StateGrid
 from tsmrpm_bench.loop import BENT_ROPE_COLUMNS, BentRope
-from tsmrpm_bench.records import Column, Scores, Status, TrialResult, error_message
+from tsmrpm_bench.methods import MethodDefaults, register_method
+from tsmrpm_bench.records import (
+    Column,
+    Demonstration,
+    Observation,
+    Plan,
+    PlannedGrasp,
+    Scores,
+    Status,
+    TrialResult,
+    error_message,
+)
 from tsmrpm_bench.sim.config import OVERSTRETCH_ROUNDING_M, RopeConfig, SimConfig
 from tsmrpm_bench.sim.records import Cylinder, Execution, Grasp, Motion, Step
 from tsmrpm_bench.tasks import (
@@ -40,6 +51,7 @@ from tsmrpm_bench.tasks import (
     REWARD_PENALTY,
     RopeTask,
     SampledStates,
+    crossings_from_above,
     register_task,
 )
 
@@ -79,6 +91,8 @@ TUCK_ENTRY_M = 0.04  # where the end enters, before the bridge
 TUCK_OVER_M = 0.05  # where it is set down, beyond C
 TUCK_LOW_M = 0.012  # the end's height under the bridge
 TUCK_HIGH_M = 0.07  # its height over C's strand
+# The replanning teacher takes the bridge this far round the loop from its crossing.
+BRIDGE_FRACTION = 0.25
 # Step 3: the ends are drawn apart at PULL_HEIGHT_M until PULL_APART_M apart.
 PULL_HEIGHT_M = 0.02
 PULL_APART_M = 0.40
@@ -459,4 +473,81 @@ def executed_stretch(
     return max(distances), max(ratios), max(excesses)
 
 
+def bridge_nodes(nodes: np.ndarray) -> tuple[int, int]:
+    """Where a rope lying looped at `nodes` (N + 1, 3) is tucked: the bridge node B,
+    BRIDGE_FRACTION of the way round the loop from its first crossing seen from above, and
+    the node C of the loop's second half nearest B; ValueError where the rope crosses nowhere."""
+    crossings = crossings_from_above(nodes)
+    if not crossings:
+        raise ValueError("Expected the looped rope to cross itself; it crosses nowhere.")
+    near, far, _ = crossings[0]
+    bridge = int(round(near + BRIDGE_FRACTION * (far - near)))
+    second_half = np.arange(int(np.ceil((near + far) / 2)), int(np.floor(far)))
+    if not len(second_half):
+        raise ValueError(f"Expected a loop of some nodes, got one from {near:.1f} to {far:.1f}.")
+    gaps = np.linalg.norm(nodes[second_half, :2] - nodes[bridge, :2], axis=1)
+    return bridge, int(second_half[np.argmin(gaps)])
+
+
+@dataclass(frozen=True)
+class ReplannedTeacher(MethodDefaults):
+    """The teacher's choreography replanned on the rope as observed before each step, with no
+    demonstration: the loop in the frame of the observed root and its first segment, the
+    bridge and the node beyond it found on the looped rope (`bridge_nodes`), the tuck and the
+    pull from where those nodes lie. The ceiling of the overhand task: what the choreography
+    ties where it knows the rope exactly. It needs the rope's nodes in 3D, in order."""
+
+    name: str = "overhand-teacher"
+    label: str = "Teacher, replanned on the rope seen"
+
+    def registration(self) -> None:
+        return None
+
+    def plan(
+        self,
+        demonstration: Demonstration,
+        step: int,
+        observation: Observation,
+        registration: None,
+    ) -> Plan:
+        nodes = observation.points
+        if not observation.ordered or observation.dim != 3:
+            raise ValueError("Expected the rope's nodes in 3D, in order, to replan on.")
+        end, yaw = len(nodes) - 1, observation.root_pose[2]
+        if step == 0:
+            heading = nodes[1, :2] - nodes[0, :2]
+            turn = np.arctan2(heading[1], heading[0])
+            rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+            local = np.array(nodes[end], dtype=float)
+            local[:2] = (local[:2] - nodes[0, :2]) @ rotation
+            loop = loop_path(local)
+            loop[:, :2] = loop[:, :2] @ rotation.T + nodes[0, :2]
+            grasps = (
+                PlannedGrasp("root", 0, yaw, True, "rope"),
+                PlannedGrasp("free", end, yaw, False, "rope"),
+            )
+            return Plan(grasps, (Motion("free", loop, np.full(len(loop), yaw)),))
+        if step == 1:
+            bridge, over = bridge_nodes(nodes)
+            free, root = tuck_paths(nodes[bridge], nodes[over], nodes[end])
+            motions = (
+                Motion("free", free, np.full(len(free), yaw)),
+                Motion("root", root, np.full(len(root), yaw)),
+            )
+            return Plan((PlannedGrasp("root", bridge, yaw, True, "rope"),), motions, ("root",))
+        if step == 2:
+            free, root = pull_paths(nodes[0], nodes[end])
+            grasps = (
+                PlannedGrasp("root", 0, yaw, True, "rope"),
+                PlannedGrasp("free", end, yaw, False, "rope"),
+            )
+            motions = (
+                Motion("free", free, np.full(len(free), yaw)),
+                Motion("root", root, np.full(len(root), yaw)),
+            )
+            return Plan(grasps, motions, ("root", "free"))
+        return Plan((), (), ("root", "free"))
+
+
 OVERHAND = register_task(Overhand())
+REPLANNED_TEACHER = register_method(ReplannedTeacher())

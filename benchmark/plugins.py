@@ -32,7 +32,7 @@ KINDS = ("method", "task", "observation", "engine")
 ENTRY_POINT_GROUPS = {kind: f"tsmrpm_bench.{kind}s" for kind in KINDS}
 # The modules that register the built-ins of each kind, in the order their names are listed.
 BUILT_INS = {
-    "method": ("tsmrpm_bench.methods", "tsmrpm_bench.cpd_methods"),
+    "method": ("tsmrpm_bench.methods", "tsmrpm_bench.cpd_methods", "tsmrpm_bench.overhand"),
     "task": ("tsmrpm_bench.paper", "tsmrpm_bench.loop", "tsmrpm_bench.overhand"),
     "observation": ("tsmrpm_bench.records", "tsmrpm_bench.camera"),
     "engine": ("tsmrpm_bench.engines",),

@@ -212,3 +212,16 @@ def test_a_step_that_severs_the_rope_ends_the_trial_there(config, demonstration,
     # The plan overstretches the rope too: both cost the reward.
     assert row["tied"] is False and row["overstretched"] and OVERHAND.reward(row) == -20.0
     assert len(outcome.plans) == 2 and len(outcome.execution.step_records) == 2
+
+
+def test_the_replanning_teacher_finds_the_bridge_on_the_looped_rope(demonstration):
+    from tsmrpm_bench.overhand import OVER_NODE, bridge_nodes
+
+    looped = demonstration.steps[0].final_nodes
+    assert bridge_nodes(looped) == (BRIDGE_NODE, OVER_NODE)  # the teacher's, on its rope
+    with pytest.raises(ValueError, match="crosses nowhere"):
+        bridge_nodes(demonstration.steps[0].nodes[0])  # the straight rope
+    teacher = METHODS.get("overhand-teacher")
+    plan = teacher.plan(demonstration, 1, Observation(looped, ROPE.length_m), None)
+    assert plan.releases == ("root",) and [m.arm for m in plan.motions] == ["free", "root"]
+    assert [(g.arm, g.index, g.on) for g in plan.grasps] == [("root", BRIDGE_NODE, "rope")]
