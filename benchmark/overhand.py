@@ -21,6 +21,10 @@ rope, measured once on MuJoCo (`AFTER_LOOP`, `AFTER_TUCK`). Each step's geometry
 function of where the rope's nodes lie (`loop_path`, `tuck_paths`, `pull_paths`), so a
 reader may replan it on any rope. The test ropes are drawn from the run's seed around the
 straight training rope, as the loop task's are (`loop.BentRope`), within a smaller spread.
+
+Besides the built-in methods, which plan both arms of a step (`methods.arms_plan`), the module
+registers `overhand-teacher` (`ReplannedTeacher`): the choreography replanned on the rope as
+observed before each step, with no demonstration, the task's ceiling.
 """
 
 from __future__ import annotations

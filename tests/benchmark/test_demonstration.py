@@ -16,7 +16,16 @@ def demos(tmp_path_factory):
     return folder, {
         task: load_or_record(folder, task, 10, task_simulation(TASKS.get(task)))
         for task in TASKS.names()
+        if _engine_installed(task_simulation(TASKS.get(task)).engine)
     }
+
+
+def _engine_installed(engine: str) -> bool:
+    """Whether the engine's package is here (MuJoCo is an extra; its task's own test checks
+    its demonstration)."""
+    import importlib.util
+
+    return engine != "mujoco" or importlib.util.find_spec("mujoco") is not None
 
 
 def test_straightening_ends_straight_along_the_heading_without_overstretching(demos):
