@@ -104,7 +104,7 @@ PULL_APART_M = 0.40
 REST_S = 1.0
 
 # Where the teacher's steps leave the training rope (world frame = its root frame), measured
-# on MuJoCo 3 with OVERHAND_SIMULATION: after the loop, nodes B, C and the end; after the
+# with MuJoCo 4.2.0 and OVERHAND_SIMULATION: after the loop, nodes B, C and the end; after the
 # tuck, the root and the end.
 AFTER_LOOP = {
     BRIDGE_NODE: (0.2303, 0.0037, 0.004),
