@@ -125,3 +125,16 @@ def test_without_mujoco_a_mujoco_config_says_which_extra_to_install(tmp_path):
     assert "pip install 'tsmrpm[mujoco]'" in result.stderr
     said = [line for line in result.stderr.splitlines() if "build time" not in line]
     assert len(said) == 1 and "Traceback" not in result.stderr  # one line (and PyBullet's banner)
+
+
+def test_a_killed_mujoco_run_resumes_to_the_rows_of_an_uninterrupted_one(mujoco_run, tmp_path):
+    from tests.benchmark.runs import run_killed_after_rows
+
+    config, out = mujoco_run
+    again = tmp_path / "again"
+    args = ("--config", str(config), "--out", str(again), "--workers", "2")
+    assert run_killed_after_rows(*args, rows=4, out=again) != 0
+    assert main(["run", *args, "--resume"]) == 0
+    _, first = read_csv(out / "trials.csv")
+    _, resumed = read_csv(again / "trials.csv")
+    assert [without_timing(row) for row in resumed] == [without_timing(row) for row in first]
