@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from tsmrpm_bench.config import task_simulation
 from tsmrpm_bench.demonstration import load_or_record
-from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.paper.tasks import STRAIGHTEN_REACH
+from tsmrpm_bench.sim.config import SimConfig
 from tsmrpm_bench.tasks import TASKS
 
 CONFIG = SimConfig()
