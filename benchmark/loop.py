@@ -111,22 +111,32 @@ BENT_ROPE_COLUMNS = (
     Column("second_bend_deg", "float", "how far it turns there (deg)"),
 )
 
+
+@dataclass(frozen=True)
+class BentRopeSpread:
+    """Test ropes drawn around a straight training rope of `length_m`: P0 within `p0_m`,
+    theta0 within `theta0_deg`, two bends of up to `bend_deg` either way, each at least
+    `margin_m` from either end."""
+
+    length_m: float
+    p0_m: float
+    theta0_deg: float
+    bend_deg: float
+    margin_m: float
+
+    def sample(self, rng: np.random.Generator) -> BentRope:
+        """One test rope, its values rounded to 0.1 mm and 1e-4 deg."""
+        x, y = rng.uniform(-self.p0_m, self.p0_m, 2)
+        theta0 = rng.uniform(-self.theta0_deg, self.theta0_deg)
+        at = rng.uniform(self.margin_m, self.length_m - self.margin_m, 2)
+        bends = rng.uniform(-self.bend_deg, self.bend_deg, 2)
+        values = (x, y, theta0, at[0], bends[0], at[1], bends[1])
+        return BentRope(*(round(float(v), 4) for v in values))
+
+
 # Around the straight training rope: P0 within 3 cm, theta0 within 15 deg, two bends of up to
 # 45 deg either way, each anywhere between 10 cm from the root and 10 cm from the end.
-P0_SPREAD_M = 0.03
-THETA0_SPREAD_DEG = 15.0
-BEND_SPREAD_DEG = 45.0
-BEND_MARGIN_M = 0.10
-
-
-def sample_bent_rope(rng: np.random.Generator) -> BentRope:
-    """A test rope drawn around the training rope (see the module docstring)."""
-    x, y = rng.uniform(-P0_SPREAD_M, P0_SPREAD_M, 2)
-    theta0 = rng.uniform(-THETA0_SPREAD_DEG, THETA0_SPREAD_DEG)
-    at = rng.uniform(BEND_MARGIN_M, LOOP_ROPE.length_m - BEND_MARGIN_M, 2)
-    bends = rng.uniform(-BEND_SPREAD_DEG, BEND_SPREAD_DEG, 2)
-    values = (x, y, theta0, at[0], bends[0], at[1], bends[1])
-    return BentRope(*(round(float(v), 4) for v in values))
+LOOP_SPREAD = BentRopeSpread(LOOP_ROPE.length_m, 0.03, 15.0, 45.0, 0.10)
 
 
 LOOP_SCORES = (
@@ -196,7 +206,7 @@ class Loop(RopeTask):
     scores: ClassVar[tuple[Column, ...]] = LOOP_SCORES
 
     def states(self, grid: StateGrid, seed: int) -> SampledStates:
-        return SampledStates(self.test_ropes, seed, sample_bent_rope)
+        return SampledStates(self.test_ropes, seed, LOOP_SPREAD.sample)
 
     def fixtures(self, nodes, config) -> tuple[Cylinder, ...]:
         return ()

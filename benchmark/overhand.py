@@ -35,7 +35,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 from tsmrpm_bench.grid import StateGrid
-from tsmrpm_bench.loop import BENT_ROPE_COLUMNS, BentRope
+from tsmrpm_bench.loop import BENT_ROPE_COLUMNS, BentRope, BentRopeSpread
 from tsmrpm_bench.methods import MethodDefaults, register_method
 from tsmrpm_bench.records import (
     Column,
@@ -116,20 +116,7 @@ AFTER_TUCK = {0: (0.0315, -0.0211, 0.004), OVERHAND_ROPE.segments: (0.1848, 0.07
 # The test ropes, around the straight training rope: P0 within 2 cm, theta0 within 10 deg,
 # two bends of up to 20 deg either way, each anywhere from 15 cm after the root to 15 cm
 # before the end.
-P0_SPREAD_M = 0.02
-THETA0_SPREAD_DEG = 10.0
-BEND_SPREAD_DEG = 20.0
-BEND_MARGIN_M = 0.15
-
-
-def sample_rope(rng: np.random.Generator) -> BentRope:
-    """A test rope drawn around the training rope (see the constants above)."""
-    x, y = rng.uniform(-P0_SPREAD_M, P0_SPREAD_M, 2)
-    theta0 = rng.uniform(-THETA0_SPREAD_DEG, THETA0_SPREAD_DEG)
-    at = rng.uniform(BEND_MARGIN_M, OVERHAND_ROPE.length_m - BEND_MARGIN_M, 2)
-    bends = rng.uniform(-BEND_SPREAD_DEG, BEND_SPREAD_DEG, 2)
-    values = (x, y, theta0, at[0], bends[0], at[1], bends[1])
-    return BentRope(*(round(float(v), 4) for v in values))
+OVERHAND_SPREAD = BentRopeSpread(OVERHAND_ROPE.length_m, 0.02, 10.0, 20.0, 0.15)
 
 
 def legs(corners: Sequence[Any]) -> np.ndarray:
@@ -315,7 +302,7 @@ class Overhand(RopeTask):
     scores: ClassVar[tuple[Column, ...]] = OVERHAND_SCORES
 
     def states(self, grid: StateGrid, seed: int) -> SampledStates:
-        return SampledStates(self.test_ropes, seed, sample_rope)
+        return SampledStates(self.test_ropes, seed, OVERHAND_SPREAD.sample)
 
     def fixtures(self, nodes, config) -> tuple[Cylinder, ...]:
         return ()
